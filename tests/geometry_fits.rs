@@ -1,7 +1,7 @@
 //! Fits on synthetic primitives with known answers: circle and conic centres on full and half
 //! arcs with noise (the conic's half-arc bias against the circle's is printed), cubic fits,
 //! the smoothing spline, PCA, and the pose construction of design §5 step 5.
-use tapvision::geometry::fit::{circle_geometric, circle_taubin, conic_paper, solve, sym_eigen3, Poly, SmoothingSpline};
+use tapvision::geometry::fit::{circle_geometric, circle_taubin, conic_paper, ellipse_sampson, solve, sym_eigen3, Poly, SmoothingSpline};
 use tapvision::geometry::pose::poses_with;
 use tapvision::geometry::skeleton::{fit_skeleton, FitMethod, SkeletonOptions};
 
@@ -34,15 +34,16 @@ fn arc(rng: &mut Rng, n: usize, ax: f64, az: f64, c: f64, arc_deg: f64, sx: f64,
 fn exact_circles_and_ellipses_are_recovered() {
     let mut rng = Rng(7);
     let pts = arc(&mut rng, 200, 150.0, 150.0, 1000.0, 360.0, 0.0, 0.0);
-    for f in [circle_taubin(&pts).unwrap(), circle_geometric(&pts).unwrap(), conic_paper(&pts).unwrap()] {
+    for f in [circle_taubin(&pts).unwrap(), circle_geometric(&pts).unwrap(), conic_paper(&pts).unwrap(), ellipse_sampson(&pts).unwrap()] {
         assert!((f.center[0]).abs() < 1e-6 && (f.center[1] - 1000.0).abs() < 1e-6, "{f:?}");
         assert!((f.radius - 150.0).abs() < 1e-6, "{f:?}");
     }
     // A noiseless half ellipse: the conic is exact, a circle cannot be.
     let pts = arc(&mut rng, 200, 160.0, 140.0, 1000.0, 150.0, 0.0, 0.0);
-    let c = conic_paper(&pts).unwrap();
-    assert!((c.center[1] - 1000.0).abs() < 1e-6 && c.center[0].abs() < 1e-6, "{c:?}");
-    assert!((c.axes[0] - 160.0).abs() < 1e-6 && (c.axes[1] - 140.0).abs() < 1e-6, "{c:?}");
+    for c in [conic_paper(&pts).unwrap(), ellipse_sampson(&pts).unwrap()] {
+        assert!((c.center[1] - 1000.0).abs() < 1e-6 && c.center[0].abs() < 1e-6, "{c:?}");
+        assert!((c.axes[0] - 160.0).abs() < 1e-6 && (c.axes[1] - 140.0).abs() < 1e-6, "{c:?}");
+    }
     // The letter-mapping trap: with a tilted ellipse the centre still comes out right.
     let rot = 0.4f64;
     let tilted: Vec<[f64; 2]> = pts
@@ -52,8 +53,40 @@ fn exact_circles_and_ellipses_are_recovered() {
             [x * rot.cos() - y * rot.sin() + 30.0, x * rot.sin() + y * rot.cos() + 900.0]
         })
         .collect();
-    let c = conic_paper(&tilted).unwrap();
-    assert!((c.center[0] - 30.0).abs() < 1e-6 && (c.center[1] - 900.0).abs() < 1e-6, "{c:?}");
+    for c in [conic_paper(&tilted).unwrap(), ellipse_sampson(&tilted).unwrap()] {
+        assert!((c.center[0] - 30.0).abs() < 1e-6 && (c.center[1] - 900.0).abs() < 1e-6, "{c:?}");
+    }
+}
+
+#[test]
+fn sampson_ellipse_removes_the_conics_partial_arc_bias() {
+    // Elliptic trunk sections like the synthetic scenes' (semi-axes 110 × 100 mm, tilted), seen
+    // over 120–180° from 1.3 m with 1 mm lateral and 3 mm depth noise, 150 points per slice.
+    let trials = 200;
+    for (arc_deg, tilt) in [(180.0f64, 0.3f64), (150.0, 1.0), (120.0, 0.0)] {
+        let mut rng = Rng(99 + arc_deg as u64);
+        let (mut conic, mut samp) = (Vec::new(), Vec::new());
+        for _ in 0..trials {
+            let pts: Vec<[f64; 2]> = (0..150)
+                .map(|_| {
+                    let t = (rng.uniform() - 0.5) * arc_deg.to_radians();
+                    // A point of the tilted ellipse at the angle t from the camera's side.
+                    let (ex, ez) = (110.0 * (t + tilt).sin(), -100.0 * (t + tilt).cos());
+                    let (x, z) = (ex * tilt.cos() - ez * tilt.sin(), ex * tilt.sin() + ez * tilt.cos());
+                    [x + rng.normal(), 1300.0 + z + 3.0 * rng.normal()]
+                })
+                .collect();
+            if let Some(c) = conic_paper(&pts) {
+                conic.push(c.center[1] - 1300.0);
+            }
+            samp.push(ellipse_sampson(&pts).expect("an ellipse").center[1] - 1300.0);
+        }
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+        let (cm, sm) = (mean(&conic), mean(&samp));
+        eprintln!("arc {arc_deg}°: centre-depth bias conic {cm:+.2} mm, Sampson ellipse {sm:+.2} mm");
+        assert!(sm.abs() < 2.0, "Sampson ellipse bias {sm:+.2} mm on a {arc_deg}° arc");
+        assert!(cm.abs() > 3.0 * sm.abs(), "conic {cm:+.2} vs Sampson {sm:+.2} on a {arc_deg}° arc");
+    }
 }
 
 #[test]

@@ -62,8 +62,10 @@ fn report_n(name: &str, frames: u64, ratio: f64, noise: f64, fit: FitMethod, gpu
 #[test]
 fn circular_trunks_default_fit_meets_the_paper_criterion() {
     let gpu = Gpu::new().unwrap();
-    let ok = report("circular", 1.0, 0.0, FitMethod::Circle, &gpu);
+    let ok = report("circular", 1.0, 0.0, FitMethod::Ellipse, &gpu);
     assert!(ok as f64 >= 0.95 * FRAMES as f64, "{ok}/{FRAMES}");
+    let ok = report("circular", 1.0, 0.0, FitMethod::Circle, &gpu);
+    assert!(ok as f64 >= 0.95 * FRAMES as f64, "circle fit {ok}/{FRAMES}");
 }
 
 #[test]
@@ -72,8 +74,10 @@ fn elliptic_trunks_compare_fit_methods() {
     let circle = report("elliptic", 0.92, 0.0, FitMethod::Circle, &gpu);
     let geometric = report("elliptic", 0.92, 0.0, FitMethod::Geometric, &gpu);
     let conic = report("elliptic", 0.92, 0.0, FitMethod::Conic, &gpu);
+    let ellipse = report("elliptic", 0.92, 0.0, FitMethod::Ellipse, &gpu);
     let best = circle.max(geometric).max(conic);
     assert!(best as f64 >= 0.95 * FRAMES as f64, "best method {best}/{FRAMES}");
+    assert!(ellipse as f64 >= 0.95 * FRAMES as f64, "default (Sampson ellipse) {ellipse}/{FRAMES}");
 }
 
 #[test]
@@ -86,6 +90,9 @@ fn noisy_depth_compare_fit_methods() {
     let e = report_n("elliptic+noise", n, 0.92, 2.0, FitMethod::Circle, &gpu);
     let _ = report_n("elliptic+noise", n, 0.92, 2.0, FitMethod::Conic, &gpu);
     assert!(c.min(e) as f64 >= 0.8 * n as f64, "circle fit on noisy depth: {c}, {e} of {n}");
+    let ce = report_n("circular+noise", n, 1.0, 2.0, FitMethod::Ellipse, &gpu);
+    let ee = report_n("elliptic+noise", n, 0.92, 2.0, FitMethod::Ellipse, &gpu);
+    assert!(ce.min(ee) as f64 >= 0.8 * n as f64, "Sampson ellipse on noisy depth: {ce}, {ee} of {n}");
 }
 
 #[test]

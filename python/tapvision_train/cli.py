@@ -1,7 +1,7 @@
 """tapvision's training companion: train YOLOv8n-rubber (or any ultralytics segmentation YAML) with
 the NWD box loss, export checkpoints to the engine's weights file, and make reference fixtures.
 
-    python -m tapvision_train {reference,train,export} --help
+    python -m tapvision_train {reference,train,export,crops} --help
 """
 
 from __future__ import annotations
@@ -82,6 +82,15 @@ def _export(a: argparse.Namespace) -> int:
     return 0
 
 
+def _crops(a: argparse.Namespace) -> int:
+    from .crops import make_crops
+
+    counts = make_crops(a.data, a.out, size=a.size, per_image=a.per_image, keep_class=a.keep_class,
+                        min_area_px=a.min_area, seed=a.seed)
+    print(", ".join(f"{k}: {v} crops" for k, v in counts.items()) + f" -> {a.out}/data.yaml")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m tapvision_train", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -159,6 +168,22 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--dtype", choices=["f16", "f32"], default="f16", help="tensor dtype (default f16)")
     e.add_argument("--imgsz", type=int, default=None, help="imgsz metadata (default: the checkpoint's training size)")
     e.set_defaults(func=_export)
+
+    c = sub.add_parser(
+        "crops",
+        help="native-scale square crops of a data set (train small objects at a small imgsz)",
+        description="Crop every image of a YOLO-seg data set to SIZE x SIZE around the target trunk, at the "
+        "image's own scale, clipping the polygons. Training the crops at --imgsz SIZE keeps objects as "
+        "big as they are when the engine runs the whole frame at its full size.",
+    )
+    c.add_argument("--data", required=True, help="source data.yaml")
+    c.add_argument("--out", required=True, help="output folder (gets images/, labels/ and data.yaml)")
+    c.add_argument("--size", type=int, default=320, help="crop side in pixels (default %(default)s)")
+    c.add_argument("--per-image", type=int, default=1, help="crops per source image (default %(default)s)")
+    c.add_argument("--keep-class", type=int, default=1, help="class the crop must hold (default 1, trunk)")
+    c.add_argument("--min-area", type=float, default=4.0, help="drop clipped polygons below this many px²")
+    c.add_argument("--seed", type=int, default=0, help="random seed for the crop offsets (default 0)")
+    c.set_defaults(func=_crops)
     return p
 
 

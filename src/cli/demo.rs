@@ -31,7 +31,7 @@ pub struct Args {
     #[arg(long, default_value_t = 0.25)]
     pub conf: f32,
     /// Per-slice centre model of the trunk skeleton.
-    #[arg(long, value_enum, default_value = "conic")]
+    #[arg(long, value_enum, default_value = "ellipse")]
     pub fit: FitMethod,
 }
 

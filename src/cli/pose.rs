@@ -40,8 +40,9 @@ pub struct Args {
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,
-    /// Per-slice centre model: the paper's conic, a Taubin circle, or a geometric circle.
-    #[arg(long, value_enum, default_value = "conic")]
+    /// Per-slice centre model: the paper's ellipse by Sampson distance (default), its algebraic
+    /// conic, a Taubin circle, or a geometric circle.
+    #[arg(long, value_enum, default_value = "ellipse")]
     pub fit: FitMethod,
     /// Shift m1 of the new line below the current one, in colour pixels (instead of --shift-mm).
     #[arg(long, conflicts_with = "shift_mm")]

@@ -256,7 +256,16 @@ pub fn conic_paper(pts: &[[f64; 2]]) -> Option<Fit2> {
         rhs.push(-x * x);
     }
     let k = least_squares(&rows, &rhs)?;
-    let (a, b, c, d, e) = (k[0], k[1], k[2], k[3], k[4]);
+    let resid = (rows.iter().zip(&rhs).map(|(r, y)| (r.iter().zip(&k).map(|(u, v)| u * v).sum::<f64>() - y).powi(2)).sum::<f64>()
+        / pts.len() as f64)
+        .sqrt();
+    conic_ellipse([k[0], k[1], k[2], k[3], k[4]], m, s, resid * s)
+}
+
+/// Centre and semi-axes of x² + a·xy + b·y² + c·x + d·y + e = 0 in normalised coordinates
+/// (mean `m`, scale `s`); None unless it is a real ellipse.
+fn conic_ellipse(k: [f64; 5], m: [f64; 2], s: f64, rms: f64) -> Option<Fit2> {
+    let [a, b, c, d, e] = k;
     let den = 4.0 * b - a * a;
     if den <= 1e-12 {
         return None;
@@ -272,11 +281,106 @@ pub fn conic_paper(pts: &[[f64; 2]]) -> Option<Fit2> {
         return None; // imaginary ellipse
     }
     let (ax_minor, ax_major) = ((-f0 / l1).sqrt() * s, (-f0 / l2).sqrt() * s);
-    let resid = (rows.iter().zip(&rhs).map(|(r, y)| (r.iter().zip(&k).map(|(u, v)| u * v).sum::<f64>() - y).powi(2)).sum::<f64>()
-        / pts.len() as f64)
-        .sqrt();
     let center = [m[0] + x0 * s, m[1] + y0 * s];
-    Some(Fit2 { center, radius: (ax_major * ax_minor).sqrt(), axes: [ax_major, ax_minor], rms: resid * s })
+    let f = Fit2 { center, radius: (ax_major * ax_minor).sqrt(), axes: [ax_major, ax_minor], rms };
+    (f.center.iter().chain(&f.axes).all(|v| v.is_finite())).then_some(f)
+}
+
+/// Sampson residuals F/|∇F| of the conic `k` (the paper's form, x² coefficient 1) at normalised
+/// points, and their Jacobian rows.
+fn sampson(k: &[f64; 5], pts: &[[f64; 2]], jac: Option<&mut Vec<[f64; 5]>>) -> Vec<f64> {
+    let [a, b, c, d, e] = *k;
+    let mut out = Vec::with_capacity(pts.len());
+    let mut rows = Vec::new();
+    for &[x, y] in pts {
+        let f = x * x + a * x * y + b * y * y + c * x + d * y + e;
+        let (fx, fy) = (2.0 * x + a * y + c, a * x + 2.0 * b * y + d);
+        let g = fx.hypot(fy).max(1e-12);
+        out.push(f / g);
+        if jac.is_some() {
+            let df = [x * y, y * y, x, y, 1.0];
+            let dfx = [y, 0.0, 1.0, 0.0, 0.0];
+            let dfy = [x, 2.0 * y, 0.0, 1.0, 0.0];
+            let mut row = [0.0; 5];
+            for j in 0..5 {
+                let dg = (fx * dfx[j] + fy * dfy[j]) / g;
+                row[j] = (df[j] * g - f * dg) / (g * g);
+            }
+            rows.push(row);
+        }
+    }
+    if let Some(j) = jac {
+        *j = rows;
+    }
+    out
+}
+
+/// The paper's conic refined to minimise the Sampson distance F/|∇F| (a first-order orthogonal
+/// distance) by Levenberg–Marquardt, seeded by [`conic_paper`] (or, when that is no ellipse, by
+/// Taubin's circle). The algebraic fit weights points by |∇F|, which on the part of the trunk a
+/// depth camera sees drags the centre away from the camera by 10–40 mm at 1.3–1.5 m (design
+/// §5 step 3 pitfalls); the Sampson fit removes that first-order bias, keeps the ellipse shape,
+/// and costs a few iterations per slice. `rms` is the Sampson RMS in mm.
+pub fn ellipse_sampson(pts: &[[f64; 2]]) -> Option<Fit2> {
+    if pts.len() < 5 {
+        return None;
+    }
+    let (m, s) = normalise(pts);
+    let q: Vec<[f64; 2]> = pts.iter().map(|p| [(p[0] - m[0]) / s, (p[1] - m[1]) / s]).collect();
+    // Seed: the paper's algebraic solve on the same normalised points, or Taubin's circle
+    // written as a conic when that is no ellipse.
+    let rows: Vec<Vec<f64>> = q.iter().map(|&[x, y]| vec![x * y, y * y, x, y, 1.0]).collect();
+    let rhs: Vec<f64> = q.iter().map(|&[x, _]| -x * x).collect();
+    let mut k = match least_squares(&rows, &rhs) {
+        Some(v) if 4.0 * v[1] - v[0] * v[0] > 1e-12 => [v[0], v[1], v[2], v[3], v[4]],
+        _ => {
+            let c = circle_taubin(pts)?;
+            let (cx, cy, r) = ((c.center[0] - m[0]) / s, (c.center[1] - m[1]) / s, c.radius / s);
+            [0.0, 1.0, -2.0 * cx, -2.0 * cy, cx * cx + cy * cy - r * r]
+        }
+    };
+    let cost = |r: &[f64]| r.iter().map(|v| v * v).sum::<f64>();
+    let mut jac = Vec::new();
+    let mut res = sampson(&k, &q, Some(&mut jac));
+    let mut c0 = cost(&res);
+    let mut lambda = 1e-3;
+    for _ in 0..50 {
+        let mut jtj = vec![0.0; 25];
+        let mut jtr = vec![0.0; 5];
+        for (row, r) in jac.iter().zip(&res) {
+            for a in 0..5 {
+                jtr[a] -= row[a] * r;
+                for b in 0..5 {
+                    jtj[a * 5 + b] += row[a] * row[b];
+                }
+            }
+        }
+        let mut improved = false;
+        for _ in 0..10 {
+            let mut mm = jtj.clone();
+            for a in 0..5 {
+                mm[a * 6] *= 1.0 + lambda;
+            }
+            let Some(step) = solve(mm, jtr.clone()) else { break };
+            let nk = [k[0] + step[0], k[1] + step[1], k[2] + step[2], k[3] + step[3], k[4] + step[4]];
+            let nres = sampson(&nk, &q, None);
+            let nc = cost(&nres);
+            if nc < c0 && 4.0 * nk[1] - nk[0] * nk[0] > 1e-12 {
+                let small = c0 - nc < 1e-14 * c0.max(1e-300);
+                k = nk;
+                c0 = nc;
+                res = sampson(&k, &q, Some(&mut jac));
+                lambda = (lambda * 0.3).max(1e-12);
+                improved = !small;
+                break;
+            }
+            lambda *= 10.0;
+        }
+        if !improved {
+            break;
+        }
+    }
+    conic_ellipse(k, m, s, (c0 / q.len() as f64).sqrt() * s)
 }
 
 /// A least-squares polynomial y = Σ c_k t^k on the normalised abscissa t = (x − shift)/scale

@@ -1,7 +1,7 @@
 //! Trunk skeleton (design §5 step 3): PCA axis, slices perpendicular to it, one centre per slice
 //! (the paper's conic, a Taubin circle, or a geometric circle seeded by Taubin), then a cubic
 //! smoothing spline of the centres over height = the skeleton GF.
-use super::fit::{circle_geometric, circle_taubin, conic_paper, sym_eigen3, Fit2, SmoothingSpline};
+use super::fit::{circle_geometric, circle_taubin, conic_paper, ellipse_sampson, sym_eigen3, Fit2, SmoothingSpline};
 
 /// Per-slice centre model.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
@@ -13,6 +13,9 @@ pub enum FitMethod {
     Circle,
     /// Orthogonal-distance circle (Levenberg–Marquardt) seeded by Taubin.
     Geometric,
+    /// The paper's conic refined to the Sampson (first-order geometric) distance: the same
+    /// ellipse model without the algebraic fit's pull away from the camera on a partial arc.
+    Ellipse,
 }
 
 #[derive(Clone, Debug)]
@@ -36,10 +39,11 @@ impl Default for SkeletonOptions {
             slice_mm: 20.0,
             min_points: 20,
             radius_range: [30.0, 400.0],
-            // The paper's conic: on the elliptic trunks of the synthetic val set (29 frames,
-            // ground-truth masks) it solved 86 % of frames within 2 mm / 4°, the Taubin circle
-            // 38 % (its centre sits deep on elliptic arcs); see docs/geometry.md.
-            fit: FitMethod::Conic,
+            // The paper's ellipse model fitted by Sampson distance: on 50 held-out synthetic
+            // frames (seed 5000, ground-truth masks) it solved 94 % within 2 mm / 4°, the
+            // paper's algebraic conic 88 % (its centre sits 10–25 mm too deep beyond 1.2 m) and
+            // the Taubin circle 42 % (the trunks are elliptic); see docs/geometry.md.
+            fit: FitMethod::Ellipse,
             smooth_sigma_mm: 2.0,
             min_slices: 4,
         }
@@ -150,6 +154,7 @@ fn fit_slice(pts: &[[f64; 2]], method: FitMethod) -> Option<Fit2> {
         FitMethod::Conic => conic_paper(pts),
         FitMethod::Circle => circle_taubin(pts),
         FitMethod::Geometric => circle_geometric(pts),
+        FitMethod::Ellipse => ellipse_sampson(pts),
     }
 }
 
