@@ -28,6 +28,10 @@ pub struct CurrentLine {
     pub e2: [f64; 2],
     #[serde(skip)]
     pub q: Poly,
+    /// Column ranges [x_lo, x_hi] (pixel centres) under the start and end areas, where the
+    /// marks hide the tapped area's lower boundary.
+    #[serde(skip)]
+    pub hidden: [[f64; 2]; 2],
 }
 
 fn lowest_in_column(m: &Mask, x: i64) -> Option<f64> {
@@ -65,41 +69,59 @@ pub fn current_line(tapped: &Mask, start_box: [f32; 4], end_box: [f32; 4], step_
             "start area (x {xa}) is not to the right of the end area (x {xb}): the paper's layout has A right of B"
         ));
     }
+    // A and B themselves: the centres of the start and end areas (pixel-centre coordinates),
+    // where the current cut begins and ends. They are key points of Q, and the mask columns
+    // under the two areas are not: the marks hide the panel's corners there, so the tapped
+    // area's lowest pixel in those columns is the top of the mark, 5-8 px above the cut (on 50
+    // synthetic frames with ground-truth masks that lifted the first cut points by up to 25 mm
+    // and failed 2 of them; with A and B as key points all 50 succeed).
+    let anchor = |b: [f32; 4]| [(b[0] + b[2]) as f64 / 2.0 - 0.5, (b[1] + b[3]) as f64 / 2.0 - 0.5];
+    let (anchor_a, anchor_b) = (anchor(start_box), anchor(end_box));
+    let under = |x: i64, b: [f32; 4]| (x as f64) >= b[0] as f64 - 0.5 && (x as f64) <= b[2] as f64 - 0.5;
     let step = step_px.max(1) as i64;
     let count = 1 + (xa - xb + step - 1) / step;
-    let mut key_points = Vec::new();
-    for k in 0..count {
-        let x = (xa - k * step).max(xb);
-        if let Some(y) = lowest_in_column(tapped, x) {
-            key_points.push([x as f64, y]);
-        }
-    }
+    let column = |x: i64| lowest_in_column(tapped, x).map(|y| [x as f64, y]);
+    let all: Vec<i64> = (0..count).map(|k| (xa - k * step).max(xb)).collect();
+    let open: Vec<[f64; 2]> = all.iter().filter(|&&x| !under(x, start_box) && !under(x, end_box)).filter_map(|&x| column(x)).collect();
+    // Marks wider than the panel (a bad detection) leave no open columns: use them all then.
+    let from_mask = if open.len() >= 2 { open } else { all.iter().filter_map(|&x| column(x)).collect() };
+    let mut key_points = Vec::with_capacity(from_mask.len() + 2);
+    key_points.push(anchor_a);
+    key_points.extend(from_mask);
+    key_points.push(anchor_b);
     if key_points.len() < 4 {
         return Err(format!("only {} tapping-line key points (need 4 for a cubic)", key_points.len()));
     }
-    // Cubic Q, trimmed: drop the worst key point while it is more than 1.5 px off the fit
-    // (corner pixels, mask spurs; a clean boundary is within its ±0.5 px quantisation).
+    // Cubic Q, trimmed: drop the worst mask key point while it is more than 1.5 px off the fit
+    // (corner pixels, mask spurs; a clean boundary is within its ±0.5 px quantisation). The
+    // anchors A and B are never dropped.
     let mut used = key_points.clone();
     let q = loop {
         let xs: Vec<f64> = used.iter().map(|p| p[0]).collect();
         let ys: Vec<f64> = used.iter().map(|p| p[1]).collect();
         let q = Poly::fit(&xs, &ys, 3).ok_or("cubic fit of the tapping line failed")?;
+        let last = used.len() - 1;
         let (worst, err) = used
             .iter()
             .enumerate()
+            .filter(|&(i, _)| i != 0 && i != last)
             .map(|(i, p)| (i, (q.eval(p[0]) - p[1]).abs()))
             .max_by(|a, b| a.1.total_cmp(&b.1))
-            .unwrap();
+            .unwrap_or((0, 0.0));
         if err <= 1.5 || used.len() <= 5 {
             break q;
         }
         used.remove(worst);
     };
-    let a = [xa as f64, q.eval(xa as f64)];
-    let b = [xb as f64, q.eval(xb as f64)];
+    let a = [anchor_a[0], q.eval(anchor_a[0])];
+    let b = [anchor_b[0], q.eval(anchor_b[0])];
+    // The edge lines are measured where the mask is: from its lower boundary at the
+    // mask-limited ends (Q itself bends to the anchors there).
+    let edge_end = |x: i64| [x as f64, lowest_in_column(tapped, x).unwrap_or_else(|| q.eval(x as f64))];
+    let (ea, eb) = (edge_end(xa), edge_end(xb));
     // Rows of A and B: the mask row holding the boundary (y − 0.5), then 2 and 15 rows up.
-    let row_a = (a[1] - 0.5).round() as i64;
-    let row_b = (b[1] - 0.5).round() as i64;
+    let row_a = (ea[1] - 0.5).round() as i64;
+    let row_b = (eb[1] - 0.5).round() as i64;
     let right = |row: i64| row_extent(tapped, row).map(|(_, r)| [r, row as f64]);
     let left = |row: i64| row_extent(tapped, row).map(|(l, _)| [l, row as f64]);
     let c1 = right(row_a - 2).ok_or("no tapped area 2 rows above A (right edge C1)")?;
@@ -109,7 +131,8 @@ pub fn current_line(tapped: &Mask, start_box: [f32; 4], end_box: [f32; 4], step_
     let mid = |d: [f64; 2], c: [f64; 2]| [d[0] + (c[0] - d[0]) / 2.0, d[1] + (c[1] - d[1]) / 2.0];
     let e1 = mid(d1, c1);
     let e2 = mid(d2, c2);
-    Ok(CurrentLine { a, b, key_points, c1, c2, d1, d2, e1, e2, q })
+    let hidden = [start_box, end_box].map(|b| [b[0] as f64 - 0.5, b[2] as f64 - 0.5]);
+    Ok(CurrentLine { a, b, key_points, c1, c2, d1, d2, e1, e2, q, hidden })
 }
 
 impl CurrentLine {
@@ -136,15 +159,21 @@ impl CurrentLine {
     }
 
     /// The mask's lower boundary itself (lowest set pixel + 0.5) every `step` px from A to B,
-    /// skipping columns without mask pixels.
+    /// skipping columns without mask pixels and those under the start and end areas, with A
+    /// and B (on Q) as its ends.
     pub fn boundary(&self, mask: &Mask, step: f64) -> Vec<[f64; 2]> {
         let n = ((self.a[0] - self.b[0]) / step).ceil().max(1.0) as usize;
-        (0..=n)
-            .filter_map(|k| {
-                let x = (self.a[0] - k as f64 * step).max(self.b[0]).round();
-                lowest_in_column(mask, x as i64).map(|y| [x, y])
-            })
-            .collect()
+        let hidden = |x: f64| self.hidden.iter().any(|h| x >= h[0] && x <= h[1]);
+        let mut out = vec![self.a];
+        out.extend((0..=n).filter_map(|k| {
+            let x = (self.a[0] - k as f64 * step).max(self.b[0]).round();
+            if hidden(x) {
+                return None;
+            }
+            lowest_in_column(mask, x as i64).map(|y| [x, y])
+        }));
+        out.push(self.b);
+        out
     }
 
     /// QN = Q moved by `m1` pixels along E1E2 (Eq. 7), sampled every `step` px of Q.

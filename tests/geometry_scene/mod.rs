@@ -219,11 +219,14 @@ impl Scene {
             let h = self.h_top + (self.cut_height(self.theta_a) - self.h_top) * k as f64 / 20.0;
             panel.push(self.poly_px(self.surface(self.theta_a, h)));
         }
+        // Start/end marks centred on the cut's two ends, as `tapvision synth` draws them (its
+        // truth puts A and B at the marks' centres; the pose pipeline takes A and B from the
+        // box centres).
         let patch = |th0: f64| {
             let h0 = self.cut_height(th0);
             let dth = 4f64.to_radians();
             let mut p = Vec::new();
-            for (a, h) in [(-1.0, -25.0), (1.0, -25.0), (1.0, 10.0), (-1.0, 10.0)] {
+            for (a, h) in [(-1.0, -17.5), (1.0, -17.5), (1.0, 17.5), (-1.0, 17.5)] {
                 p.push(self.poly_px(self.surface(th0 + a * dth, h0 + h)));
             }
             p

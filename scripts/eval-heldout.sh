@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# Held-out evaluation in the paper's table form (issue #8): renders a synthetic set from a seed no
+# training set used, runs detection + the pose pipeline with a model, and prints the paper's
+# Table 3 (detection/segmentation) and Table 4 (pose), then Table 4 again from ground-truth masks
+# so the network's share of the pose errors is visible.
+#
+#   bash scripts/eval-heldout.sh [WEIGHTS] [OUT]      (env: SEED=5000 COUNT=50 SIZE=640x360)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+W=${1:-models/yolov8n-rubber.safetensors}
+OUT=${2:-heldout-eval}
+SEED=${SEED:-5000}
+COUNT=${COUNT:-50}
+SIZE=${SIZE:-640x360}
+bash scripts/setup.sh
+cargo build --release
+T=./target/release/tapvision
+[ -d "$OUT/data/frames" ] || "$T" synth --out "$OUT/data" --count "$COUNT" --seed "$SEED" --size "$SIZE" --split 0/100
+"$T" pose --frames "$OUT/data/frames" --weights "$W" --out "$OUT/poses"
+"$T" eval --data "$OUT/data" --split all --weights "$W" --poses "$OUT/poses" --out "$OUT/metrics"
+echo
+echo "Same frames from ground-truth masks:"
+"$T" pose --frames "$OUT/data/frames" --out "$OUT/poses-gt" > /dev/null
+"$T" eval --data "$OUT/data" --split all --poses "$OUT/poses-gt" --out "$OUT/metrics-gt"
