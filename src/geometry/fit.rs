@@ -187,46 +187,52 @@ fn circle_rms(pts: &[[f64; 2]], c: [f64; 2], r: f64) -> f64 {
     (pts.iter().map(|p| ((p[0] - c[0]).hypot(p[1] - c[1]) - r).powi(2)).sum::<f64>() / pts.len() as f64).sqrt()
 }
 
-/// Geometric (orthogonal-distance) circle fit by Levenberg–Marquardt, seeded by Taubin.
-pub fn circle_geometric(pts: &[[f64; 2]]) -> Option<Fit2> {
-    let seed = circle_taubin(pts)?;
-    let (mut c, mut r) = (seed.center, seed.radius);
-    let mut cost = circle_rms(pts, c, r);
+/// Levenberg–Marquardt for a small least-squares problem. `residuals(x, jac)` returns the
+/// residuals at `x` and, when asked, one Jacobian row per residual; `valid(x)` rejects steps that
+/// leave the model's domain. Stops when a step no longer lowers the cost by a relative 1e-14 or
+/// after `max_iter` accepted steps. Returns the parameters and the sum of squared residuals.
+fn levenberg_marquardt(
+    mut x: Vec<f64>,
+    residuals: impl Fn(&[f64], Option<&mut Vec<Vec<f64>>>) -> Vec<f64>,
+    valid: impl Fn(&[f64]) -> bool,
+    max_iter: usize,
+) -> (Vec<f64>, f64) {
+    let n = x.len();
+    let sq = |r: &[f64]| r.iter().map(|v| v * v).sum::<f64>();
+    let mut jac = Vec::new();
+    let mut res = residuals(&x, Some(&mut jac));
+    let mut cost = sq(&res);
     let mut lambda = 1e-3;
-    for _ in 0..50 {
-        let mut jtj = [0.0; 9];
-        let mut jtr = [0.0; 3];
-        for p in pts {
-            let (dx, dy) = (p[0] - c[0], p[1] - c[1]);
-            let d = dx.hypot(dy).max(1e-12);
-            let res = d - r;
-            let j = [-dx / d, -dy / d, -1.0];
-            for a in 0..3 {
-                jtr[a] += j[a] * res;
-                for b in 0..3 {
-                    jtj[a * 3 + b] += j[a] * j[b];
+    for _ in 0..max_iter {
+        let mut jtj = vec![0.0; n * n];
+        let mut jtr = vec![0.0; n];
+        for (row, r) in jac.iter().zip(&res) {
+            for a in 0..n {
+                jtr[a] -= row[a] * r;
+                for b in 0..n {
+                    jtj[a * n + b] += row[a] * row[b];
                 }
             }
         }
         let mut improved = false;
         for _ in 0..10 {
-            let mut m = jtj.to_vec();
-            for a in 0..3 {
-                m[a * 4] *= 1.0 + lambda;
+            let mut m = jtj.clone();
+            for a in 0..n {
+                m[a * (n + 1)] *= 1.0 + lambda;
             }
-            let step = solve(m, jtr.iter().map(|v| -v).collect())?;
-            let (nc, nr) = ([c[0] + step[0], c[1] + step[1]], r + step[2]);
-            let ncost = circle_rms(pts, nc, nr);
+            let Some(step) = solve(m, jtr.clone()) else { break };
+            let nx: Vec<f64> = x.iter().zip(&step).map(|(v, d)| v + d).collect();
+            if !valid(&nx) {
+                lambda *= 10.0;
+                continue;
+            }
+            let ncost = sq(&residuals(&nx, None));
             if ncost < cost {
-                let small = step.iter().map(|v| v.abs()).fold(0.0, f64::max) < 1e-10 * r.abs().max(1.0);
-                c = nc;
-                r = nr;
+                improved = cost - ncost > 1e-14 * cost;
+                x = nx;
                 cost = ncost;
+                res = residuals(&x, Some(&mut jac));
                 lambda = (lambda * 0.3).max(1e-12);
-                improved = true;
-                if small {
-                    return Some(Fit2 { center: c, radius: r, axes: [r, r], rms: cost });
-                }
                 break;
             }
             lambda *= 10.0;
@@ -235,7 +241,34 @@ pub fn circle_geometric(pts: &[[f64; 2]]) -> Option<Fit2> {
             break;
         }
     }
-    Some(Fit2 { center: c, radius: r, axes: [r, r], rms: cost })
+    (x, cost)
+}
+
+/// Geometric (orthogonal-distance) circle fit by Levenberg–Marquardt, seeded by Taubin.
+pub fn circle_geometric(pts: &[[f64; 2]]) -> Option<Fit2> {
+    let seed = circle_taubin(pts)?;
+    let residuals = |v: &[f64], jac: Option<&mut Vec<Vec<f64>>>| {
+        let (cx, cy, r) = (v[0], v[1], v[2]);
+        let mut rows = Vec::new();
+        let out = pts
+            .iter()
+            .map(|p| {
+                let (dx, dy) = (p[0] - cx, p[1] - cy);
+                let d = dx.hypot(dy).max(1e-12);
+                if jac.is_some() {
+                    rows.push(vec![-dx / d, -dy / d, -1.0]);
+                }
+                d - r
+            })
+            .collect();
+        if let Some(j) = jac {
+            *j = rows;
+        }
+        out
+    };
+    let (v, cost) = levenberg_marquardt(vec![seed.center[0], seed.center[1], seed.radius], residuals, |_| true, 50);
+    let (c, r) = ([v[0], v[1]], v[2]);
+    Some(Fit2 { center: c, radius: r, axes: [r, r], rms: (cost / pts.len() as f64).sqrt() })
 }
 
 /// The paper's conic x² + a·xy + b·y² + c·x + d·y + e = 0 (its Eq. 5), solved by least squares
@@ -287,9 +320,9 @@ fn conic_ellipse(k: [f64; 5], m: [f64; 2], s: f64, rms: f64) -> Option<Fit2> {
 }
 
 /// Sampson residuals F/|∇F| of the conic `k` (the paper's form, x² coefficient 1) at normalised
-/// points, and their Jacobian rows.
-fn sampson(k: &[f64; 5], pts: &[[f64; 2]], jac: Option<&mut Vec<[f64; 5]>>) -> Vec<f64> {
-    let [a, b, c, d, e] = *k;
+/// points, and, when asked, their Jacobian rows.
+fn sampson(k: &[f64], pts: &[[f64; 2]], jac: Option<&mut Vec<Vec<f64>>>) -> Vec<f64> {
+    let (a, b, c, d, e) = (k[0], k[1], k[2], k[3], k[4]);
     let mut out = Vec::with_capacity(pts.len());
     let mut rows = Vec::new();
     for &[x, y] in pts {
@@ -301,12 +334,7 @@ fn sampson(k: &[f64; 5], pts: &[[f64; 2]], jac: Option<&mut Vec<[f64; 5]>>) -> V
             let df = [x * y, y * y, x, y, 1.0];
             let dfx = [y, 0.0, 1.0, 0.0, 0.0];
             let dfy = [x, 2.0 * y, 0.0, 1.0, 0.0];
-            let mut row = [0.0; 5];
-            for j in 0..5 {
-                let dg = (fx * dfx[j] + fy * dfy[j]) / g;
-                row[j] = (df[j] * g - f * dg) / (g * g);
-            }
-            rows.push(row);
+            rows.push((0..5).map(|j| (df[j] * g - f * (fx * dfx[j] + fy * dfy[j]) / g) / (g * g)).collect());
         }
     }
     if let Some(j) = jac {
@@ -331,7 +359,7 @@ pub fn ellipse_sampson(pts: &[[f64; 2]]) -> Option<Fit2> {
     // written as a conic when that is no ellipse.
     let rows: Vec<Vec<f64>> = q.iter().map(|&[x, y]| vec![x * y, y * y, x, y, 1.0]).collect();
     let rhs: Vec<f64> = q.iter().map(|&[x, _]| -x * x).collect();
-    let mut k = match least_squares(&rows, &rhs) {
+    let k = match least_squares(&rows, &rhs) {
         Some(v) if 4.0 * v[1] - v[0] * v[0] > 1e-12 => [v[0], v[1], v[2], v[3], v[4]],
         _ => {
             let c = circle_taubin(pts)?;
@@ -339,48 +367,9 @@ pub fn ellipse_sampson(pts: &[[f64; 2]]) -> Option<Fit2> {
             [0.0, 1.0, -2.0 * cx, -2.0 * cy, cx * cx + cy * cy - r * r]
         }
     };
-    let cost = |r: &[f64]| r.iter().map(|v| v * v).sum::<f64>();
-    let mut jac = Vec::new();
-    let mut res = sampson(&k, &q, Some(&mut jac));
-    let mut c0 = cost(&res);
-    let mut lambda = 1e-3;
-    for _ in 0..50 {
-        let mut jtj = vec![0.0; 25];
-        let mut jtr = vec![0.0; 5];
-        for (row, r) in jac.iter().zip(&res) {
-            for a in 0..5 {
-                jtr[a] -= row[a] * r;
-                for b in 0..5 {
-                    jtj[a * 5 + b] += row[a] * row[b];
-                }
-            }
-        }
-        let mut improved = false;
-        for _ in 0..10 {
-            let mut mm = jtj.clone();
-            for a in 0..5 {
-                mm[a * 6] *= 1.0 + lambda;
-            }
-            let Some(step) = solve(mm, jtr.clone()) else { break };
-            let nk = [k[0] + step[0], k[1] + step[1], k[2] + step[2], k[3] + step[3], k[4] + step[4]];
-            let nres = sampson(&nk, &q, None);
-            let nc = cost(&nres);
-            if nc < c0 && 4.0 * nk[1] - nk[0] * nk[0] > 1e-12 {
-                let small = c0 - nc < 1e-14 * c0.max(1e-300);
-                k = nk;
-                c0 = nc;
-                res = sampson(&k, &q, Some(&mut jac));
-                lambda = (lambda * 0.3).max(1e-12);
-                improved = !small;
-                break;
-            }
-            lambda *= 10.0;
-        }
-        if !improved {
-            break;
-        }
-    }
-    conic_ellipse(k, m, s, (c0 / q.len() as f64).sqrt() * s)
+    let is_ellipse = |k: &[f64]| 4.0 * k[1] - k[0] * k[0] > 1e-12;
+    let (k, cost) = levenberg_marquardt(k.to_vec(), |k, jac| sampson(k, &q, jac), is_ellipse, 50);
+    conic_ellipse([k[0], k[1], k[2], k[3], k[4]], m, s, (cost / q.len() as f64).sqrt() * s)
 }
 
 /// A least-squares polynomial y = Σ c_k t^k on the normalised abscissa t = (x − shift)/scale
