@@ -103,11 +103,28 @@ fn failures_are_reported_not_guessed() {
     let size = (scene.rig.color.width, scene.rig.color.height);
     let opts = PoseOptions::default();
     let without = |class: u32| frame.detections.iter().filter(|d| d.class_id != class).cloned().collect::<Vec<_>>();
-    for (class, what) in [(1, "no trunk"), (0, "no tapped area"), (2, "no start area"), (3, "no end area")] {
+    for (class, what) in [(1, "no trunk"), (0, "no tapped area")] {
         let r = solve_frame(&gpu, &scene.rig, size, &frame.depth, &without(class), &opts);
         let reason = r.failure.clone().unwrap_or_default();
         assert!(reason.contains(what), "{what}: {reason}");
         assert!(r.poses.is_empty());
+    }
+    // A missing start or end area: that end of the cut comes from the tapped-area mask (and the
+    // result says so), or, with `require_end_areas`, the frame fails.
+    let strict_ends = PoseOptions { require_end_areas: true, ..PoseOptions::default() };
+    for (class, what) in [(2, "no start area"), (3, "no end area")] {
+        let r = solve_frame(&gpu, &scene.rig, size, &frame.depth, &without(class), &strict_ends);
+        let reason = r.failure.clone().unwrap_or_default();
+        assert!(reason.contains(what), "{what}: {reason}");
+        assert!(r.poses.is_empty());
+        let r = solve_frame(&gpu, &scene.rig, size, &frame.depth, &without(class), &opts);
+        assert!(r.ok(), "{what} with the mask fallback: {:?}", r.failure);
+        let cur = r.current.as_ref().unwrap();
+        let (src, other) = if class == 2 { (cur.a_source, cur.b_source) } else { (cur.b_source, cur.a_source) };
+        assert_eq!(src, "tapped_area_mask");
+        assert!(other == "start_area" || other == "end_area");
+        let e = pose_errors(&r.poses, &frame.truth);
+        assert!(e[..3].iter().all(|&v| v <= 2.0) && e[3..].iter().all(|&v| v <= 4.0), "{what}, mask fallback: errors {e:?}");
     }
     // No depth at all.
     let mut empty = frame.depth.clone();

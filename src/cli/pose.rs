@@ -96,6 +96,10 @@ pub struct Args {
     /// Cut-point spacing along the new line, mm.
     #[arg(long, default_value_t = 10.0)]
     pub cut_spacing_mm: f64,
+    /// Fail frames without a detected start or end area. By default a missing end of the cut is
+    /// taken from the tapped-area mask and poses.json says so (`tapping_line.a_source`/`b_source`).
+    #[arg(long)]
+    pub require_end_areas: bool,
 }
 
 impl Args {
@@ -114,6 +118,7 @@ impl Args {
         o.skeleton.smooth_sigma_mm = self.smooth_mm;
         o.key_step_px = self.key_step_px;
         o.line_source = self.line_source;
+        o.require_end_areas = self.require_end_areas;
         o.shift = match self.shift_px {
             Some(px) => Shift::Px(px),
             None => Shift::Mm(self.shift_mm),

@@ -6,7 +6,7 @@ use super::depth::DepthImage;
 use super::pose::{poses, Pose};
 use super::registration::{class_bit, class_bits, register, DepthInColor, FLAG_IN_COLOR, FLAG_VALID, HIST_BINS};
 use super::skeleton::{fit_skeleton, norm, sub, Skeleton, SkeletonOptions};
-use super::tapping_line::{current_line, lift, CurrentLine, SpaceCurve};
+use super::tapping_line::{current_line_ends, lift, CurrentLine, Ends, SpaceCurve};
 use crate::detect::types::{END_AREA, START_AREA, TAPPED_AREA, TRUNK};
 use crate::detect::Detection;
 use crate::gpu::Gpu;
@@ -60,6 +60,9 @@ pub struct PoseOptions {
     pub line_source: LineSource,
     /// Spacing of the cut points along TN, mm.
     pub cut_spacing_mm: f64,
+    /// Fail a frame without a start or an end area instead of taking that end of the cut from
+    /// the tapped-area mask (design §5 lists only trunk, tapped area and points as required).
+    pub require_end_areas: bool,
 }
 
 impl Default for PoseOptions {
@@ -76,6 +79,7 @@ impl Default for PoseOptions {
             shift: Shift::Mm(2.0),
             line_source: LineSource::Cubic,
             cut_spacing_mm: 10.0,
+            require_end_areas: false,
         }
     }
 }
@@ -160,8 +164,12 @@ fn solve_inner(
     }
     let trunk = best(dets, TRUNK).ok_or("no trunk detected")?;
     let tapped = best(dets, TAPPED_AREA).ok_or("no tapped area detected")?;
-    let start = best(dets, START_AREA).ok_or("no start area detected")?;
-    let end = best(dets, END_AREA).ok_or("no end area detected")?;
+    let start = best(dets, START_AREA);
+    let end = best(dets, END_AREA);
+    if opts.require_end_areas {
+        start.ok_or("no start area detected")?;
+        end.ok_or("no end area detected")?;
+    }
     if trunk.mask.is_none() || tapped.mask.is_none() {
         return Err("trunk and tapped area need masks".into());
     }
@@ -213,7 +221,8 @@ fn solve_inner(
     let sk = r.skeleton.as_ref().unwrap();
 
     // 4. Tapping line.
-    let cur = current_line(tapped.mask.as_ref().unwrap(), start.box_xyxy, end.box_xyxy, opts.key_step_px)?;
+    let ends = Ends { start: start.map(|d| d.box_xyxy), end: end.map(|d| d.box_xyxy) };
+    let cur = current_line_ends(tapped.mask.as_ref().unwrap(), ends, opts.key_step_px)?;
     let shift_px = match opts.shift {
         Shift::Px(px) => px,
         Shift::Mm(mm) => {

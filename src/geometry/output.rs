@@ -36,6 +36,7 @@ pub fn poses_json(r: &FrameResult) -> Value {
             "new_3d": r.new_3d.iter().map(|p| r3(*p)).collect::<Vec<_>>(),
             "shift_px": r.shift_px,
             "a_px": r2(c.a), "b_px": r2(c.b),
+            "a_source": c.a_source, "b_source": c.b_source,
             "e1_px": r2(c.e1), "e2_px": r2(c.e2),
         })
     });

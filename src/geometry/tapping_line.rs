@@ -29,9 +29,22 @@ pub struct CurrentLine {
     #[serde(skip)]
     pub q: Poly,
     /// Column ranges [x_lo, x_hi] (pixel centres) under the start and end areas, where the
-    /// marks hide the tapped area's lower boundary.
+    /// marks hide the tapped area's lower boundary (empty ranges for an end without a mark).
     #[serde(skip)]
     pub hidden: [[f64; 2]; 2],
+    /// Where A and B came from: "start_area" / "end_area" (the box centres) or
+    /// "tapped_area_mask" (the mask's lower boundary at its inner end column).
+    pub a_source: &'static str,
+    pub b_source: &'static str,
+}
+
+/// What the detector found at the two ends of the cut.
+#[derive(Clone, Copy, Debug)]
+pub struct Ends {
+    /// Start-area box [x1, y1, x2, y2] (pixel edges), None when not detected.
+    pub start: Option<[f32; 4]>,
+    /// End-area box, None when not detected.
+    pub end: Option<[f32; 4]>,
 }
 
 fn lowest_in_column(m: &Mask, x: i64) -> Option<f64> {
@@ -54,6 +67,13 @@ fn row_extent(m: &Mask, y: i64) -> Option<(f64, f64)> {
 /// The current tapping line Q from the tapped-area mask and the start/end area boxes
 /// ([x1, y1, x2, y2], pixel edges). `Err(reason)` when it cannot be found.
 pub fn current_line(tapped: &Mask, start_box: [f32; 4], end_box: [f32; 4], step_px: u32) -> Result<CurrentLine, String> {
+    current_line_ends(tapped, Ends { start: Some(start_box), end: Some(end_box) }, step_px)
+}
+
+/// [`current_line`] where either mark may be missing: a missing end of the cut is taken from
+/// the tapped-area mask's lower boundary (A: the panel's lowest point; B: where the boundary,
+/// followed leftwards, leaves the cut) and reported in `a_source` / `b_source`.
+pub fn current_line_ends(tapped: &Mask, ends: Ends, step_px: u32) -> Result<CurrentLine, String> {
     let bbox = tapped.bbox().ok_or("the tapped-area mask is empty")?;
     // First and last set columns, moved 2 px inward: the extreme columns of a mask hold the
     // corner where the side edge meets the cut, whose lowest pixel is not on the cut.
@@ -62,8 +82,41 @@ pub fn current_line(tapped: &Mask, start_box: [f32; 4], end_box: [f32; 4], step_
         return Err("the tapped-area mask is too narrow".into());
     }
     let centre = |b: [f32; 4]| ((b[0] + b[2]) as f64 / 2.0 - 0.5).round() as i64;
-    let xa = centre(start_box).clamp(mx0, mx1);
-    let xb = centre(end_box).clamp(mx0, mx1);
+    // Without a start area, A is the panel's lowest point (the cut descends to A), rightmost
+    // among equals: the extreme right column can be the top corner of a slanted right edge.
+    let lowest_column = || {
+        (mx0..=mx1)
+            .filter_map(|x| lowest_in_column(tapped, x).map(|y| (x, y)))
+            .fold(None, |best: Option<(i64, f64)>, (x, y)| match best {
+                Some((_, by)) if y < by => best,
+                _ => Some((x, y)),
+            })
+            .map_or(mx1, |(x, _)| x)
+    };
+    let xa = ends.start.map_or_else(lowest_column, centre).clamp(mx0, mx1);
+    // Without an end area, B is where the lower boundary, followed leftwards, leaves the cut:
+    // a quadratic fitted to the middle 60 % of the columns, and the first column more than
+    // 3 px off it (the left edge rising from B) ends the cut. mx0 when it never leaves.
+    let cut_left_end = || {
+        let cols: Vec<(i64, f64)> = (mx0..=mx1).filter_map(|x| lowest_in_column(tapped, x).map(|y| (x, y))).collect();
+        let n = cols.len();
+        if n < 10 {
+            return mx0;
+        }
+        let mid = &cols[n / 5..n - n / 5];
+        let xs: Vec<f64> = mid.iter().map(|c| c.0 as f64).collect();
+        let ys: Vec<f64> = mid.iter().map(|c| c.1).collect();
+        let Some(fit) = Poly::fit(&xs, &ys, 2) else { return mx0 };
+        let mut b = mid[0].0;
+        for &(x, y) in cols[..n / 5].iter().rev() {
+            if (y - fit.eval(x as f64)).abs() > 3.0 {
+                break;
+            }
+            b = x;
+        }
+        b
+    };
+    let xb = ends.end.map_or_else(cut_left_end, centre).clamp(mx0, mx1);
     if xa <= xb {
         return Err(format!(
             "start area (x {xa}) is not to the right of the end area (x {xb}): the paper's layout has A right of B"
@@ -74,9 +127,21 @@ pub fn current_line(tapped: &Mask, start_box: [f32; 4], end_box: [f32; 4], step_
     // under the two areas are not: the marks hide the panel's corners there, so the tapped
     // area's lowest pixel in those columns is the top of the mark, 5-8 px above the cut (on 50
     // synthetic frames with ground-truth masks that lifted the first cut points by up to 25 mm
-    // and failed 2 of them; with A and B as key points all 50 succeed).
+    // and failed 2 of them; with A and B as key points all 50 succeed). Without a mark, the
+    // end comes from the mask itself.
     let anchor = |b: [f32; 4]| [(b[0] + b[2]) as f64 / 2.0 - 0.5, (b[1] + b[3]) as f64 / 2.0 - 0.5];
-    let (anchor_a, anchor_b) = (anchor(start_box), anchor(end_box));
+    let from_mask = |x: i64| lowest_in_column(tapped, x).map(|y| [x as f64, y]);
+    let anchor_a = match ends.start {
+        Some(b) => anchor(b),
+        None => from_mask(xa).ok_or("no tapped-area pixels at the start end")?,
+    };
+    let anchor_b = match ends.end {
+        Some(b) => anchor(b),
+        None => from_mask(xb).ok_or("no tapped-area pixels at the end end")?,
+    };
+    // Boxes of missing marks hide nothing.
+    let none = [f32::INFINITY, 0.0, f32::NEG_INFINITY, 0.0];
+    let (start_box, end_box) = (ends.start.unwrap_or(none), ends.end.unwrap_or(none));
     let under = |x: i64, b: [f32; 4]| (x as f64) >= b[0] as f64 - 0.5 && (x as f64) <= b[2] as f64 - 0.5;
     let step = step_px.max(1) as i64;
     let count = 1 + (xa - xb + step - 1) / step;
@@ -132,7 +197,9 @@ pub fn current_line(tapped: &Mask, start_box: [f32; 4], end_box: [f32; 4], step_
     let e1 = mid(d1, c1);
     let e2 = mid(d2, c2);
     let hidden = [start_box, end_box].map(|b| [b[0] as f64 - 0.5, b[2] as f64 - 0.5]);
-    Ok(CurrentLine { a, b, key_points, c1, c2, d1, d2, e1, e2, q, hidden })
+    let a_source = if ends.start.is_some() { "start_area" } else { "tapped_area_mask" };
+    let b_source = if ends.end.is_some() { "end_area" } else { "tapped_area_mask" };
+    Ok(CurrentLine { a, b, key_points, c1, c2, d1, d2, e1, e2, q, hidden, a_source, b_source })
 }
 
 impl CurrentLine {
