@@ -21,7 +21,7 @@ pub struct Args {
     /// Detector weights (default: the bundled model).
     #[arg(long, default_value = "models/yolov8n-rubber.safetensors")]
     pub weights: PathBuf,
-    /// Seed of the demo frames (held out: the bundled model's training set used seed 1).
+    /// Seed of the demo frames (held out: the bundled model was trained on seeds 1, 2 and 3).
     #[arg(long, default_value_t = 20261214)]
     pub seed: u64,
     /// Colour image size WxH of the rendered frames (the bundled model was trained on 640x360).
