@@ -280,14 +280,7 @@ pub fn conic_paper(pts: &[[f64; 2]]) -> Option<Fit2> {
         return None;
     }
     let (m, s) = normalise(pts);
-    let mut rows = Vec::with_capacity(pts.len());
-    let mut rhs = Vec::with_capacity(pts.len());
-    for p in pts {
-        let x = (p[0] - m[0]) / s;
-        let y = (p[1] - m[1]) / s;
-        rows.push(vec![x * y, y * y, x, y, 1.0]);
-        rhs.push(-x * x);
-    }
+    let (rows, rhs) = conic_system(&normalised(pts, m, s));
     let k = least_squares(&rows, &rhs)?;
     let resid = (rows.iter().zip(&rhs).map(|(r, y)| (r.iter().zip(&k).map(|(u, v)| u * v).sum::<f64>() - y).powi(2)).sum::<f64>()
         / pts.len() as f64)
@@ -295,14 +288,30 @@ pub fn conic_paper(pts: &[[f64; 2]]) -> Option<Fit2> {
     conic_ellipse([k[0], k[1], k[2], k[3], k[4]], m, s, resid * s)
 }
 
+/// `pts` centred on `m` and divided by `s` (see [`normalise`]).
+fn normalised(pts: &[[f64; 2]], m: [f64; 2], s: f64) -> Vec<[f64; 2]> {
+    pts.iter().map(|p| [(p[0] - m[0]) / s, (p[1] - m[1]) / s]).collect()
+}
+
+/// The paper's conic as a linear least-squares system: rows [xy, y², x, y, 1], right-hand
+/// side −x², so the solution is (a, b, c, d, e) with the x² coefficient fixed at 1.
+fn conic_system(q: &[[f64; 2]]) -> (Vec<Vec<f64>>, Vec<f64>) {
+    q.iter().map(|&[x, y]| (vec![x * y, y * y, x, y, 1.0], -x * x)).unzip()
+}
+
+/// Whether (a, b, …) of the paper's conic describes an ellipse: 4b − a² > 0.
+fn is_ellipse(k: &[f64]) -> bool {
+    4.0 * k[1] - k[0] * k[0] > 1e-12
+}
+
 /// Centre and semi-axes of x² + a·xy + b·y² + c·x + d·y + e = 0 in normalised coordinates
 /// (mean `m`, scale `s`); None unless it is a real ellipse.
 fn conic_ellipse(k: [f64; 5], m: [f64; 2], s: f64, rms: f64) -> Option<Fit2> {
     let [a, b, c, d, e] = k;
-    let den = 4.0 * b - a * a;
-    if den <= 1e-12 {
+    if !is_ellipse(&k) {
         return None;
     }
+    let den = 4.0 * b - a * a;
     let x0 = (a * d - 2.0 * b * c) / den;
     let y0 = (a * c - 2.0 * d) / den;
     // Semi-axes: at the centre the conic is [x y] M [x y]ᵀ + f0 = 0, M = [[1, a/2], [a/2, b]].
@@ -354,20 +363,18 @@ pub fn ellipse_sampson(pts: &[[f64; 2]]) -> Option<Fit2> {
         return None;
     }
     let (m, s) = normalise(pts);
-    let q: Vec<[f64; 2]> = pts.iter().map(|p| [(p[0] - m[0]) / s, (p[1] - m[1]) / s]).collect();
+    let q = normalised(pts, m, s);
     // Seed: the paper's algebraic solve on the same normalised points, or Taubin's circle
     // written as a conic when that is no ellipse.
-    let rows: Vec<Vec<f64>> = q.iter().map(|&[x, y]| vec![x * y, y * y, x, y, 1.0]).collect();
-    let rhs: Vec<f64> = q.iter().map(|&[x, _]| -x * x).collect();
+    let (rows, rhs) = conic_system(&q);
     let k = match least_squares(&rows, &rhs) {
-        Some(v) if 4.0 * v[1] - v[0] * v[0] > 1e-12 => [v[0], v[1], v[2], v[3], v[4]],
+        Some(v) if is_ellipse(&v) => [v[0], v[1], v[2], v[3], v[4]],
         _ => {
             let c = circle_taubin(pts)?;
             let (cx, cy, r) = ((c.center[0] - m[0]) / s, (c.center[1] - m[1]) / s, c.radius / s);
             [0.0, 1.0, -2.0 * cx, -2.0 * cy, cx * cx + cy * cy - r * r]
         }
     };
-    let is_ellipse = |k: &[f64]| 4.0 * k[1] - k[0] * k[0] > 1e-12;
     let (k, cost) = levenberg_marquardt(k.to_vec(), |k, jac| sampson(k, &q, jac), is_ellipse, 50);
     conic_ellipse([k[0], k[1], k[2], k[3], k[4]], m, s, (cost / q.len() as f64).sqrt() * s)
 }

@@ -28,12 +28,12 @@ pub struct CurrentLine {
     pub e2: [f64; 2],
     #[serde(skip)]
     pub q: Poly,
-    /// Column ranges [x_lo, x_hi] (pixel centres) under the start and end areas, where the
-    /// marks hide the tapped area's lower boundary (empty ranges for an end without a mark).
+    /// Column ranges [x_lo, x_hi] (pixel centres) under the detected start and end areas,
+    /// where the marks hide the tapped area's lower boundary.
     #[serde(skip)]
-    pub hidden: [[f64; 2]; 2],
+    pub hidden: Vec<[f64; 2]>,
     /// Where A and B came from: "start_area" / "end_area" (the box centres) or
-    /// "tapped_area_mask" (the mask's lower boundary at its inner end column).
+    /// "tapped_area_mask" (see [`current_line_ends`]).
     pub a_source: &'static str,
     pub b_source: &'static str,
 }
@@ -52,6 +52,20 @@ fn lowest_in_column(m: &Mask, x: i64) -> Option<f64> {
         return None;
     }
     (0..m.height).rev().find(|&y| m.get(x as u32, y)).map(|y| y as f64 + 0.5)
+}
+
+/// The lowest set pixel + 0.5 of every column in `x0..=x1` that has one.
+fn lower_boundary(m: &Mask, x0: i64, x1: i64) -> Vec<(i64, f64)> {
+    (x0..=x1).filter_map(|x| lowest_in_column(m, x).map(|y| (x, y))).collect()
+}
+
+/// Column ranges [x_lo, x_hi] (pixel centres) under the detected marks.
+fn hidden_columns(ends: Ends) -> Vec<[f64; 2]> {
+    [ends.start, ends.end].into_iter().flatten().map(|b| [b[0] as f64 - 0.5, b[2] as f64 - 0.5]).collect()
+}
+
+fn is_hidden(hidden: &[[f64; 2]], x: f64) -> bool {
+    hidden.iter().any(|h| x >= h[0] && x <= h[1])
 }
 
 fn row_extent(m: &Mask, y: i64) -> Option<(f64, f64)> {
@@ -81,13 +95,17 @@ pub fn current_line_ends(tapped: &Mask, ends: Ends, step_px: u32) -> Result<Curr
     if mx1 <= mx0 {
         return Err("the tapped-area mask is too narrow".into());
     }
-    let centre = |b: [f32; 4]| ((b[0] + b[2]) as f64 / 2.0 - 0.5).round() as i64;
+    // A mark's centre in pixel-centre coordinates, and its column.
+    let anchor = |b: [f32; 4]| [(b[0] + b[2]) as f64 / 2.0 - 0.5, (b[1] + b[3]) as f64 / 2.0 - 0.5];
+    let centre = |b: [f32; 4]| anchor(b)[0].round() as i64;
+    // The lower boundary over the mask's columns, needed only to place a missing end.
+    let profile = if ends.start.is_none() || ends.end.is_none() { lower_boundary(tapped, mx0, mx1) } else { Vec::new() };
     // Without a start area, A is the panel's lowest point (the cut descends to A), rightmost
     // among equals: the extreme right column can be the top corner of a slanted right edge.
     let lowest_column = || {
-        (mx0..=mx1)
-            .filter_map(|x| lowest_in_column(tapped, x).map(|y| (x, y)))
-            .fold(None, |best: Option<(i64, f64)>, (x, y)| match best {
+        profile
+            .iter()
+            .fold(None, |best: Option<(i64, f64)>, &(x, y)| match best {
                 Some((_, by)) if y < by => best,
                 _ => Some((x, y)),
             })
@@ -98,7 +116,7 @@ pub fn current_line_ends(tapped: &Mask, ends: Ends, step_px: u32) -> Result<Curr
     // a quadratic fitted to the middle 60 % of the columns, and the first column more than
     // 3 px off it (the left edge rising from B) ends the cut. mx0 when it never leaves.
     let cut_left_end = || {
-        let cols: Vec<(i64, f64)> = (mx0..=mx1).filter_map(|x| lowest_in_column(tapped, x).map(|y| (x, y))).collect();
+        let cols = &profile;
         let n = cols.len();
         if n < 10 {
             return mx0;
@@ -129,30 +147,25 @@ pub fn current_line_ends(tapped: &Mask, ends: Ends, step_px: u32) -> Result<Curr
     // synthetic frames with ground-truth masks that lifted the first cut points by up to 25 mm
     // and failed 2 of them; with A and B as key points all 50 succeed). Without a mark, the
     // end comes from the mask itself.
-    let anchor = |b: [f32; 4]| [(b[0] + b[2]) as f64 / 2.0 - 0.5, (b[1] + b[3]) as f64 / 2.0 - 0.5];
-    let from_mask = |x: i64| lowest_in_column(tapped, x).map(|y| [x as f64, y]);
+    let column = |x: i64| lowest_in_column(tapped, x).map(|y| [x as f64, y]);
     let anchor_a = match ends.start {
         Some(b) => anchor(b),
-        None => from_mask(xa).ok_or("no tapped-area pixels at the start end")?,
+        None => column(xa).ok_or("no tapped-area pixels at the start end")?,
     };
     let anchor_b = match ends.end {
         Some(b) => anchor(b),
-        None => from_mask(xb).ok_or("no tapped-area pixels at the end end")?,
+        None => column(xb).ok_or("no tapped-area pixels at the end end")?,
     };
-    // Boxes of missing marks hide nothing.
-    let none = [f32::INFINITY, 0.0, f32::NEG_INFINITY, 0.0];
-    let (start_box, end_box) = (ends.start.unwrap_or(none), ends.end.unwrap_or(none));
-    let under = |x: i64, b: [f32; 4]| (x as f64) >= b[0] as f64 - 0.5 && (x as f64) <= b[2] as f64 - 0.5;
+    let hidden = hidden_columns(ends);
     let step = step_px.max(1) as i64;
     let count = 1 + (xa - xb + step - 1) / step;
-    let column = |x: i64| lowest_in_column(tapped, x).map(|y| [x as f64, y]);
     let all: Vec<i64> = (0..count).map(|k| (xa - k * step).max(xb)).collect();
-    let open: Vec<[f64; 2]> = all.iter().filter(|&&x| !under(x, start_box) && !under(x, end_box)).filter_map(|&x| column(x)).collect();
+    let open: Vec<[f64; 2]> = all.iter().filter(|&&x| !is_hidden(&hidden, x as f64)).filter_map(|&x| column(x)).collect();
     // Marks wider than the panel (a bad detection) leave no open columns: use them all then.
-    let from_mask = if open.len() >= 2 { open } else { all.iter().filter_map(|&x| column(x)).collect() };
-    let mut key_points = Vec::with_capacity(from_mask.len() + 2);
+    let boundary_keys = if open.len() >= 2 { open } else { all.iter().filter_map(|&x| column(x)).collect() };
+    let mut key_points = Vec::with_capacity(boundary_keys.len() + 2);
     key_points.push(anchor_a);
-    key_points.extend(from_mask);
+    key_points.extend(boundary_keys);
     key_points.push(anchor_b);
     if key_points.len() < 4 {
         return Err(format!("only {} tapping-line key points (need 4 for a cubic)", key_points.len()));
@@ -196,7 +209,6 @@ pub fn current_line_ends(tapped: &Mask, ends: Ends, step_px: u32) -> Result<Curr
     let mid = |d: [f64; 2], c: [f64; 2]| [d[0] + (c[0] - d[0]) / 2.0, d[1] + (c[1] - d[1]) / 2.0];
     let e1 = mid(d1, c1);
     let e2 = mid(d2, c2);
-    let hidden = [start_box, end_box].map(|b| [b[0] as f64 - 0.5, b[2] as f64 - 0.5]);
     let a_source = if ends.start.is_some() { "start_area" } else { "tapped_area_mask" };
     let b_source = if ends.end.is_some() { "end_area" } else { "tapped_area_mask" };
     Ok(CurrentLine { a, b, key_points, c1, c2, d1, d2, e1, e2, q, hidden, a_source, b_source })
@@ -230,11 +242,10 @@ impl CurrentLine {
     /// and B (on Q) as its ends.
     pub fn boundary(&self, mask: &Mask, step: f64) -> Vec<[f64; 2]> {
         let n = ((self.a[0] - self.b[0]) / step).ceil().max(1.0) as usize;
-        let hidden = |x: f64| self.hidden.iter().any(|h| x >= h[0] && x <= h[1]);
         let mut out = vec![self.a];
         out.extend((0..=n).filter_map(|k| {
             let x = (self.a[0] - k as f64 * step).max(self.b[0]).round();
-            if hidden(x) {
+            if is_hidden(&self.hidden, x) {
                 return None;
             }
             lowest_in_column(mask, x as i64).map(|y| [x, y])
