@@ -23,6 +23,27 @@ if [ "${1:-}" = "--python" ]; then
         "$VENV/bin/pip" install -q --upgrade pip
     fi
     if ! "$VENV/bin/python" -c "import tapvision_train, ultralytics, torch, pytest" >/dev/null 2>&1; then
-        "$VENV/bin/pip" install -q -e ./python[test]
+        pip_install() { "$VENV/bin/pip" install -q --no-cache-dir --no-warn-conflicts "$@"; }
+        avail_gb=$(df -Pk "$VENV" | awk 'NR==2 {print int($4 / 1048576)}')
+        if [ "$avail_gb" -lt 8 ]; then
+            echo "setup: warning: ${avail_gb} GB free where $VENV lives; torch and its CUDA libraries need about 7 GB" >&2
+        fi
+        # PyPI's Linux torch wheel pulls ~3.5 GB of CUDA wheels. Installed in one pip command, all of
+        # them sit on disk (downloaded) beside their unpacked copies, ~10 GB at the peak. Installing
+        # torch first and then its requirements one at a time, without pip's cache, keeps the peak
+        # near the installed size.
+        if ! "$VENV/bin/python" -c "import torch" >/dev/null 2>&1; then
+            pip_install packaging
+            pip_install --no-deps torch
+            "$VENV/bin/python" - <<'PY' | while read -r requirement; do pip_install "$requirement"; done
+from importlib.metadata import requires
+from packaging.requirements import Requirement
+for line in requires("torch") or []:
+    requirement = Requirement(line)
+    if requirement.marker is None or requirement.marker.evaluate({"extra": ""}):
+        print(str(requirement).split(";")[0].strip())
+PY
+        fi
+        pip_install -e ./python[test]
     fi
 fi
