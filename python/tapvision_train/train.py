@@ -160,6 +160,12 @@ def train(
     args = {**PAPER_DEFAULTS, **{k: v for k, v in overrides.items() if v is not None}}
     args["model"] = str(model)
     args["data"] = str(data)
+    # One mask per instance. Ultralytics' default (overlap_mask=True) paints all instances of an
+    # image into one index map, smaller ones over larger, so the trunk's training target is the trunk
+    # minus the tapped area and marks lying on it. Labels, evaluation and the pose pipeline all take
+    # the trunk as its whole silhouette: with overlapping masks the bundled model learned a trunk
+    # with a hole (held-out trunk mask IoU 0.5-0.8, mask AP50-95 22.6 %).
+    args.setdefault("overlap_mask", False)
     if "mask_ratio" not in args:
         # Supervise masks at the prototype resolution (stride 2 for the rubber/P2 heads, 4 for stock).
         args["mask_ratio"] = _proto_stride_of(model, args["data"])
