@@ -177,7 +177,15 @@ fn solve_inner(
     let e = |e: crate::Error| e.to_string();
 
     // 1. Registration and the depth-in-colour map.
-    let bits = class_bits(dets, color_size.0, color_size.1).map_err(e)?;
+    let mut bits = class_bits(dets, color_size.0, color_size.1).map_err(e)?;
+    // The tapped area is part of the trunk's surface: count it in the trunk cloud even where the
+    // trunk mask leaves it out (a network trained on overlapping instance masks learns a trunk with
+    // a hole there, which leaves the slices through the panel with two short arcs).
+    for b in bits.iter_mut() {
+        if *b & class_bit(TAPPED_AREA) != 0 {
+            *b |= class_bit(TRUNK);
+        }
+    }
     let reg = register(gpu, rig, depth, &bits).map_err(e)?;
     let zmap: DepthInColor = reg.read_depth_in_color(gpu).map_err(e)?;
     t.lap(&mut r.timing_ms, "registration");
