@@ -162,3 +162,49 @@ fn weights_run_the_detector_first() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn saved_detections_give_the_same_poses_as_the_masks_they_hold() {
+    // detect's JSON (RLE masks) of a frame's own labels: `--detections` must reproduce the
+    // `--labels` run exactly, for a folder of <frame name>.json and for one file; a JSON for
+    // another image size is a one-line error naming the file.
+    let dir = tmp("dets");
+    let frames = dir.join("frames");
+    let f = frames.join("a");
+    write_frame(&f, 15, None);
+    let img = image::open(f.join("color.png")).unwrap();
+    let (w, h) = (img.width(), img.height());
+    let dets = tapvision::detect::load_labels(&f.join("labels.txt"), w, h).unwrap();
+    let det_dir = dir.join("dets");
+    std::fs::create_dir_all(&det_dir).unwrap();
+    let doc = tapvision::detect::DetectionsJson::new(w, h, &dets);
+    std::fs::write(det_dir.join("a.json"), serde_json::to_string(&doc).unwrap()).unwrap();
+    let s = |p: &Path| p.to_string_lossy().into_owned();
+    let run = |extra: &[String], out: &Path| {
+        let o = bin().args(["pose", "--frames", &s(&frames), "--out", &s(out)]).args(extra).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        read_json(&out.join("a").join("poses.json"))
+    };
+    let from_labels = run(&[], &dir.join("o1"));
+    let from_dets = run(&["--detections".into(), s(&det_dir)], &dir.join("o2"));
+    assert_eq!(from_labels["status"], "ok", "{from_labels}");
+    assert_eq!(from_labels["poses"], from_dets["poses"]);
+    let o = bin()
+        .args(["pose", "--color", &s(&f.join("color.png")), "--depth", &s(&f.join("depth.png")), "--camera",
+            &s(&f.join("camera.json")), "--detections", &s(&det_dir.join("a.json")), "--out", &s(&dir.join("o3"))])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(read_json(&dir.join("o3").join("poses.json"))["poses"], from_labels["poses"]);
+    let small = tapvision::detect::DetectionsJson::new(w / 2, h / 2, &[]);
+    std::fs::write(det_dir.join("small.json"), serde_json::to_string(&small).unwrap()).unwrap();
+    let o = bin()
+        .args(["pose", "--color", &s(&f.join("color.png")), "--depth", &s(&f.join("depth.png")), "--camera",
+            &s(&f.join("camera.json")), "--detections", &s(&det_dir.join("small.json")), "--out", &s(&dir.join("o4"))])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("small.json") && err.contains("colour image") && err.trim().lines().count() == 1, "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}

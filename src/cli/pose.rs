@@ -1,6 +1,7 @@
 //! `tapvision pose`: tapping poses for one RGB-D frame or a set of frames (design §5).
 //! A thin layer over [`crate::geometry::solve_frame`] and [`crate::geometry::output`].
 use crate::detect::{load_labels, DetectOptions, Detector};
+use crate::eval::io::load_detections;
 use crate::geometry::output::write_frame_outputs;
 use crate::geometry::{solve_frame, DepthImage, FitMethod, FrameResult, LineSource, PoseOptions, RadiusBackend, Rig, Shift};
 use crate::gpu::Gpu;
@@ -29,8 +30,13 @@ pub struct Args {
     #[arg(long, conflicts_with = "weights")]
     pub labels: Option<PathBuf>,
     /// Detector weights (safetensors): run YOLOv8n-rubber first.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "detections")]
     pub weights: Option<PathBuf>,
+    /// Detections saved by `tapvision detect` instead of running the network: its JSON for one
+    /// frame, or for --frames a folder holding `<frame name>.json` (detect names its outputs by
+    /// image stem). Lets the geometry be re-run without the detector.
+    #[arg(long, conflicts_with = "labels")]
+    pub detections: Option<PathBuf>,
     /// With --weights: detection confidence threshold.
     #[arg(long, default_value_t = 0.25)]
     pub conf: f32,
@@ -183,9 +189,6 @@ fn list_frames(path: &Path) -> Result<Vec<FrameFiles>> {
     Ok(frames)
 }
 
-/// Detections from the network. The detector lives on the `detect` branch; the integrator
-/// wires it here.
-
 fn run_frame(gpu: &Gpu, detector: Option<&mut Detector>, args: &Args, f: &FrameFiles, out: &Path, opts: &PoseOptions) -> Result<FrameResult> {
     let camera = f.camera.as_ref().or(args.camera.as_ref()).ok_or_else(|| Error::input(format!("{}: no camera.json (use --camera)", f.name)))?;
     let rig = Rig::load(camera)?;
@@ -196,6 +199,18 @@ fn run_frame(gpu: &Gpu, detector: Option<&mut Detector>, args: &Args, f: &FrameF
     let dets = if let Some(detector) = detector {
         let (dets, t) = detector.detect_timed(&color)?;
         detect_ms = Some(t.total_ms());
+        dets
+    } else if let Some(path) = &args.detections {
+        let file = if path.is_dir() { path.join(format!("{}.json", f.name)) } else { path.clone() };
+        let (size, dets) = load_detections(&file)?;
+        if size != (w, h) {
+            return Err(Error::input(format!(
+                "{}: detections are for a {}x{} image, the colour image is {w}x{h}",
+                file.display(),
+                size.0,
+                size.1
+            )));
+        }
         dets
     } else {
         let labels = f.labels.as_ref().or(args.labels.as_ref()).ok_or_else(|| Error::input(format!("{}: no labels (use --labels or --weights)", f.name)))?;
@@ -221,8 +236,8 @@ pub fn run(args: Args) -> Result<()> {
         (None, None, Some(f)) => list_frames(f)?,
         _ => return Err(Error::input("give --color and --depth for one frame, or --frames")),
     };
-    if args.weights.is_none() && args.labels.is_none() && frames.iter().any(|f| f.labels.is_none()) {
-        return Err(Error::input("give --labels (YOLO-seg) or --weights"));
+    if args.weights.is_none() && args.labels.is_none() && args.detections.is_none() && frames.iter().any(|f| f.labels.is_none()) {
+        return Err(Error::input("give --labels (YOLO-seg), --weights or --detections"));
     }
     if args.camera.is_none() && frames.iter().any(|f| f.camera.is_none()) {
         return Err(Error::input("give --camera camera.json"));
