@@ -66,7 +66,7 @@ def _train(a: argparse.Namespace) -> int:
     )
     overrides.update(extra)
     t = train(data=a.data, model=a.model, nwd_ratio=a.nwd_ratio, nwd_constant=a.nwd_constant,
-              nwd_pixels=not a.nwd_grid_units, **overrides)
+              nwd_pixels=not a.nwd_grid_units, coverage_masks=not a.stock_masks, **overrides)
     print(f"best checkpoint: {best_checkpoint(t)}")
     if a.export:
         from .export import export
@@ -149,6 +149,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--nwd-ratio", type=float, default=1.0,
                    help="box loss = (1-r)*CIoU + r*NWD; 1 = paper (NWD only), 0 = stock CIoU (default %(default)s)")
     t.add_argument("--nwd-constant", type=float, default=12.8, help="NWD normalising constant C (default %(default)s)")
+    t.add_argument("--stock-masks", action="store_true",
+                   help="train on ultralytics' own polygon masks (about 0.7 px larger than the polygon on every "
+                        "side) instead of pixel-coverage masks")
     t.add_argument("--nwd-grid-units", action="store_true",
                    help="apply C to boxes in grid (stride) units as many forks do, instead of pixels")
     t.add_argument("--no-plots", action="store_true", help="do not draw plots (no font download needed)")

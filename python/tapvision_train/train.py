@@ -23,6 +23,7 @@ from ultralytics.nn.tasks import SegmentationModel
 from ultralytics.utils import DEFAULT_CFG, RANK, ops
 
 from .loss import NWD_CONSTANT, NWDSegmentationLoss
+from .masks import use_coverage_masks
 
 # The paper's hyper-parameters (section "Experimental setup") as the train command's defaults.
 PAPER_DEFAULTS = {
@@ -153,10 +154,14 @@ def train(
     nwd_ratio: float = 1.0,
     nwd_constant: float = NWD_CONSTANT,
     nwd_pixels: bool = True,
+    coverage_masks: bool = True,
     **overrides: Any,
 ) -> RubberSegmentationTrainer:
     """Train a segmentation model with the paper's defaults; returns the finished trainer
-    (``trainer.best`` is the best checkpoint). ``overrides`` are ultralytics training arguments."""
+    (``trainer.best`` is the best checkpoint). ``overrides`` are ultralytics training arguments.
+    ``coverage_masks`` rasterises the label polygons by pixel coverage (see ``masks.py``) instead of
+    ultralytics' ``polygon2mask``, whose masks are larger than the polygons."""
+    use_coverage_masks(coverage_masks)
     args = {**PAPER_DEFAULTS, **{k: v for k, v in overrides.items() if v is not None}}
     args["model"] = str(model)
     args["data"] = str(data)

@@ -56,6 +56,11 @@ def test_two_epochs_with_paper_settings(trained):
     assert (args["optimizer"], args["lr0"], args["momentum"], args["weight_decay"]) == ("SGD", 0.01, 0.937, 0.0005)
     assert args["mask_ratio"] == 2  # masks supervised at the stride-2 prototype resolution
     assert args["overlap_mask"] is False  # the trunk's mask target keeps the tapped area lying on it
+    from ultralytics.data import utils as data_utils
+
+    from tapvision_train.masks import polygon2mask_coverage
+
+    assert data_utils.polygon2mask is polygon2mask_coverage  # training masks by pixel coverage
     best = run / "weights" / "best.pt"
     assert best.exists()
     m, ckpt = load_pt(best)
