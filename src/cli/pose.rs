@@ -96,8 +96,9 @@ pub struct Args {
     /// (smoothed by TN's 3D cubic instead).
     #[arg(long, value_enum, default_value = "cubic")]
     pub line_source: LineSource,
-    /// Key-point spacing along the current line, px.
-    #[arg(long, default_value_t = 10)]
+    /// Key-point spacing along the current line, px (the paper: 10; every column averages the
+    /// mask's pixel steps better).
+    #[arg(long, default_value_t = 1)]
     pub key_step_px: u32,
     /// Cut-point spacing along the new line, mm.
     #[arg(long, default_value_t = 10.0)]
