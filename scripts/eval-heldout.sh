@@ -16,8 +16,11 @@ bash scripts/setup.sh
 cargo build --release
 T=./target/release/tapvision
 [ -d "$OUT/data/frames" ] || "$T" synth --out "$OUT/data" --count "$COUNT" --seed "$SEED" --size "$SIZE" --split 0/100
-"$T" pose --frames "$OUT/data/frames" --weights "$W" --out "$OUT/poses"
-"$T" eval --data "$OUT/data" --split all --weights "$W" --poses "$OUT/poses" --out "$OUT/metrics"
+# One detector pass at the evaluation threshold (conf 0.001, as for mAP); the pose pipeline reads
+# the same detections back with its own threshold (conf 0.25, as `pose --weights`).
+"$T" detect --weights "$W" --conf 0.001 --no-overlay --out "$OUT/detections" "$OUT/data/images/val"
+"$T" pose --frames "$OUT/data/frames" --detections "$OUT/detections" --conf 0.25 --out "$OUT/poses"
+"$T" eval --data "$OUT/data" --split all --detections "$OUT/detections" --poses "$OUT/poses" --out "$OUT/metrics"
 echo
 echo "Same frames from ground-truth masks:"
 "$T" pose --frames "$OUT/data/frames" --out "$OUT/poses-gt" > /dev/null

@@ -196,6 +196,18 @@ fn saved_detections_give_the_same_poses_as_the_masks_they_hold() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(read_json(&dir.join("o3").join("poses.json"))["poses"], from_labels["poses"]);
+    // --conf applies to saved detections: a tapped area at score 0.1 is dropped at the default
+    // 0.25 (the frame fails naming it) and kept at 0.05.
+    let mut low = doc.clone();
+    for d in low.detections.iter_mut().filter(|d| d.class_id == 0) {
+        d.score = 0.1;
+    }
+    std::fs::write(det_dir.join("a.json"), serde_json::to_string(&low).unwrap()).unwrap();
+    let dropped = run(&["--detections".into(), s(&det_dir)], &dir.join("o5"));
+    assert_eq!(dropped["status"], "failed");
+    assert!(dropped["reason"].as_str().unwrap().contains("tapped area"), "{dropped}");
+    let kept = run(&["--detections".into(), s(&det_dir), "--conf".into(), "0.05".into()], &dir.join("o6"));
+    assert_eq!(kept["poses"], from_labels["poses"]);
     let small = tapvision::detect::DetectionsJson::new(w / 2, h / 2, &[]);
     std::fs::write(det_dir.join("small.json"), serde_json::to_string(&small).unwrap()).unwrap();
     let o = bin()

@@ -37,7 +37,7 @@ pub struct Args {
     /// image stem). Lets the geometry be re-run without the detector.
     #[arg(long, conflicts_with = "labels")]
     pub detections: Option<PathBuf>,
-    /// With --weights: detection confidence threshold.
+    /// Detection confidence threshold (a detection needs score > conf), for --weights and --detections.
     #[arg(long, default_value_t = 0.25)]
     pub conf: f32,
     /// With --weights: letterbox size (default: the weights' imgsz metadata, else 640).
@@ -212,7 +212,8 @@ fn run_frame(gpu: &Gpu, detector: Option<&mut Detector>, args: &Args, f: &FrameF
                 size.1
             )));
         }
-        dets
+        // Saved detections may come from a low-threshold run (evaluation saves conf 0.001).
+        dets.into_iter().filter(|d| d.score > args.conf).collect()
     } else {
         let labels = f.labels.as_ref().or(args.labels.as_ref()).ok_or_else(|| Error::input(format!("{}: no labels (use --labels or --weights)", f.name)))?;
         load_labels(labels, w, h)?
