@@ -19,6 +19,10 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+from ultralytics.data import utils as _data_utils
+
+# Ultralytics' own function, taken when this module is imported, before anything replaces it.
+STOCK_POLYGON2MASK = _data_utils.polygon2mask
 
 # Sub-pixels per target pixel along each axis: 8 leaves a 1/16 px margin at ~2 ms per polygon.
 SUPERSAMPLE = 8
@@ -55,19 +59,4 @@ def use_coverage_masks(on: bool = True) -> None:
     (``on``) or with its own ``polygon2mask`` again (``on=False``). ``polygons2masks`` and
     ``polygons2masks_overlap`` look ``polygon2mask`` up in their module at call time, so replacing
     it there covers both. Idempotent."""
-    from ultralytics.data import utils
-
-    utils.polygon2mask = polygon2mask_coverage if on else _stock_polygon2mask()
-
-
-def _stock_polygon2mask():
-    from ultralytics.data import utils
-
-    global _STOCK
-    if _STOCK is None:
-        _STOCK = utils.polygon2mask if utils.polygon2mask is not polygon2mask_coverage else None
-    return _STOCK
-
-
-_STOCK = None
-_stock_polygon2mask()  # remember ultralytics' own function before anything replaces it
+    _data_utils.polygon2mask = polygon2mask_coverage if on else STOCK_POLYGON2MASK

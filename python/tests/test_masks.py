@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from ultralytics.data import utils
 
-from tapvision_train.masks import polygon2mask_coverage, use_coverage_masks
+from tapvision_train.masks import STOCK_POLYGON2MASK, polygon2mask_coverage, use_coverage_masks
 
 
 def _ellipses(n, seed=0):
@@ -32,18 +32,15 @@ def _margin(mask, ratio, poly):
 
 @pytest.mark.parametrize("ratio", [1, 2, 4])
 def test_coverage_masks_follow_the_polygon_where_stock_masks_grow(ratio):
-    stock = utils.polygon2mask if utils.polygon2mask is not polygon2mask_coverage else None
     ours, theirs = [], []
     for poly in _ellipses(60):
         m = polygon2mask_coverage((384, 384), [poly.reshape(-1)], color=1, downsample_ratio=ratio)
         assert m.shape == (384 // ratio, 384 // ratio) and m.dtype == np.uint8
         ours.append(_margin(m, ratio, poly))
-        if stock is not None:
-            theirs.append(_margin(stock((384, 384), [poly.reshape(-1)], 1, ratio), ratio, poly))
+        theirs.append(_margin(STOCK_POLYGON2MASK((384, 384), [poly.reshape(-1)], 1, ratio), ratio, poly))
     # The supersampled fill's outline leaves under 1/16 of a target pixel (0.04 · ratio measured).
     assert abs(np.mean(ours)) < 0.1 * ratio and np.std(ours) < 0.1 * ratio, (np.mean(ours), np.std(ours))
-    if theirs:
-        assert np.mean(theirs) > 0.4, np.mean(theirs)  # ultralytics' masks reach past the polygon
+    assert np.mean(theirs) > 0.4, np.mean(theirs)  # ultralytics' masks reach past the polygon
 
 
 def test_axis_aligned_square_is_exact_and_colour_and_empty_input_work():
@@ -64,7 +61,7 @@ def test_switch_installs_and_restores_ultralytics_function():
     use_coverage_masks(True)
     assert utils.polygon2mask is polygon2mask_coverage
     use_coverage_masks(False)
-    assert utils.polygon2mask is not polygon2mask_coverage and utils.polygon2mask.__module__ == "ultralytics.data.utils"
+    assert utils.polygon2mask is STOCK_POLYGON2MASK and utils.polygon2mask.__module__ == "ultralytics.data.utils"
     use_coverage_masks(True)
     masks = utils.polygons2masks((64, 64), [np.array([[8, 8], [40, 8], [40, 24], [8, 24]], float).reshape(-1)], 1, 2)
     assert masks.shape == (1, 32, 32) and masks.sum() == 16 * 8
