@@ -215,7 +215,7 @@ fn run_frame(gpu: &Gpu, detector: Option<&mut Detector>, args: &Args, f: &FrameF
         // Saved detections may come from a low-threshold run (evaluation saves conf 0.001).
         dets.into_iter().filter(|d| d.score > args.conf).collect()
     } else {
-        let labels = f.labels.as_ref().or(args.labels.as_ref()).ok_or_else(|| Error::input(format!("{}: no labels (use --labels or --weights)", f.name)))?;
+        let labels = f.labels.as_ref().or(args.labels.as_ref()).ok_or_else(|| Error::input(format!("{}: no labels (use --labels, --weights or --detections)", f.name)))?;
         load_labels(labels, w, h)?
     };
     let mut result = solve_frame(gpu, &rig, (w, h), &depth, &dets, opts);
