@@ -124,10 +124,13 @@ fn table(gpu: &Gpu) {
     });
     let clock = if ts.is_some() { "GPU timestamps" } else { "wall clock" };
     println!("adapter: {}; {clock}; median of {runs}", gpu.describe());
-    println!("{:<34} {:>9} {:>9} {:>8} {:>7} | {:>9} {:>8} {:>7} | {:>6}", "shape", "kernel", "ms", "GFLOP/s", "GB/s", "general", "GFLOP/s", "GB/s", "speedup");
+    println!(
+        "{:<34} {:>10} {:>9} {:>8} {:>7} | {:>9} {:>8} | {:>9} {:>8} {:>7} | {:>6} {:>6}",
+        "shape", "kernel", "ms", "GFLOP/s", "GB/s", "tiled ms", "GFLOP/s", "general", "GFLOP/s", "GB/s", "vs tiled", "vs general"
+    );
     for s in selected() {
         let mut row = Vec::new();
-        for path in [ConvPath::Auto, ConvPath::General] {
+        for path in [ConvPath::Auto, ConvPath::Tiled, ConvPath::General] {
             let p = prepare(gpu, &s, path);
             run_once(gpu, &p.ds, None); // compile + warm up
             let ms = median((0..runs).map(|_| run_once(gpu, &p.ds, ts.as_ref().map(|(q, b)| (q, b)))).collect());
@@ -135,10 +138,11 @@ fn table(gpu: &Gpu) {
             let bytes: u64 = p.ds.iter().map(|d| d.bytes).sum();
             row.push((ms, flops as f64 / ms * 1e-6, bytes as f64 / ms * 1e-6));
         }
-        let kernel = ops::conv_kernel_for(&s.p, s.c_in, s.c_out);
+        let kernel = ops::conv_kernel_for(&s.p, s.c_in, s.c_out, s.hw, s.hw);
         println!(
-            "{:<34} {:>9} {:>9.2} {:>8.2} {:>7.2} | {:>9.2} {:>8.2} {:>7.2} | {:>5.2}x",
-            s.name, kernel, row[0].0, row[0].1, row[0].2, row[1].0, row[1].1, row[1].2, row[1].0 / row[0].0
+            "{:<34} {:>10} {:>9.2} {:>8.2} {:>7.2} | {:>9.2} {:>8.2} | {:>9.2} {:>8.2} {:>7.2} | {:>5.2}x {:>5.2}x",
+            s.name, kernel, row[0].0, row[0].1, row[0].2, row[1].0, row[1].1, row[2].0, row[2].1, row[2].2,
+            row[1].0 / row[0].0, row[2].0 / row[0].0
         );
     }
     let filter = std::env::var("KERNELS_FILTER").unwrap_or_default();

@@ -10,6 +10,7 @@ const SRC: &str = r#"
 @group(0) @binding(1) var<uniform> xu: array<vec4<f32>, 4096>;
 @group(0) @binding(2) var tex: texture_2d<f32>;
 @group(0) @binding(3) var<storage, read_write> out: array<f32>;
+@group(0) @binding(4) var<storage, read> xs4: array<vec4<f32>>;
 var<workgroup> sh: array<f32, 4096>;
 override ITERS: u32 = 256u;
 const MASK: u32 = 16383u;
@@ -27,6 +28,26 @@ fn ssbo_vec4_lane(@builtin(workgroup_id) w: vec3<u32>, @builtin(local_invocation
         let b = ((w.x * 64u + l.x + i * 64u) * 4u) & MASK;
         acc = fma(acc, vec4<f32>(0.999), vec4<f32>(xs[b], xs[b + 1u], xs[b + 2u], xs[b + 3u]));
     }
+    out[w.x * 64u + l.x] = acc.x + acc.y + acc.z + acc.w;
+}
+@compute @workgroup_size(64)
+fn ssbo_vec4_typed_lane(@builtin(workgroup_id) w: vec3<u32>, @builtin(local_invocation_id) l: vec3<u32>) {
+    var acc = vec4<f32>(0.0);
+    for (var i = 0u; i < ITERS; i += 4u) {
+        acc = fma(acc, vec4<f32>(0.999), xs4[(w.x * 64u + l.x + i * 64u) & 4095u]);
+    }
+    out[w.x * 64u + l.x] = acc.x + acc.y + acc.z + acc.w;
+}
+@compute @workgroup_size(64)
+fn ubo_loop_uniform(@builtin(workgroup_id) w: vec3<u32>, @builtin(local_invocation_id) l: vec3<u32>) {
+    var acc = vec4<f32>(f32(l.x));
+    for (var i = 0u; i < ITERS; i += 4u) { acc = fma(acc, vec4<f32>(0.999), xu[(i * 7u) & 4095u]); }
+    out[w.x * 64u + l.x] = acc.x + acc.y + acc.z + acc.w;
+}
+@compute @workgroup_size(64)
+fn ubo_vec4_lane(@builtin(workgroup_id) w: vec3<u32>, @builtin(local_invocation_id) l: vec3<u32>) {
+    var acc = vec4<f32>(0.0);
+    for (var i = 0u; i < ITERS; i += 4u) { acc = fma(acc, vec4<f32>(0.999), xu[(w.x * 64u + l.x + i * 64u) & 4095u]); }
     out[w.x * 64u + l.x] = acc.x + acc.y + acc.z + acc.w;
 }
 @compute @workgroup_size(64)
@@ -104,7 +125,7 @@ fn main() {
     let groups = 512u32;
     let out = dev.create_buffer(&wgpu::BufferDescriptor { label: None, size: groups as u64 * 64 * 4, usage: wgpu::BufferUsages::STORAGE, mapped_at_creation: false });
     let iters = 256u32;
-    for entry in ["fma_only", "ssbo_lane", "ssbo_vec4_lane", "ssbo_wg_uniform", "ubo_lane", "tex_lane", "tex4_lane", "shared_lane"] {
+    for entry in ["fma_only", "ssbo_lane", "ssbo_vec4_lane", "ssbo_vec4_typed_lane", "ssbo_wg_uniform", "ubo_lane", "ubo_vec4_lane", "ubo_loop_uniform", "tex_lane", "tex4_lane", "shared_lane"] {
         let pipe = dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
             label: None,
             layout: None,
@@ -120,10 +141,12 @@ fn main() {
             (1, wgpu::BindingResource::Buffer(xu.as_entire_buffer_binding())),
             (2, wgpu::BindingResource::TextureView(&view)),
             (3, wgpu::BindingResource::Buffer(out.as_entire_buffer_binding())),
+            (4, wgpu::BindingResource::Buffer(xs.as_entire_buffer_binding())),
         ];
         let uses: &[u32] = match entry {
             "fma_only" | "shared_lane" => &[3],
-            "ubo_lane" => &[1, 3],
+            "ubo_lane" | "ubo_vec4_lane" | "ubo_loop_uniform" => &[1, 3],
+            "ssbo_vec4_typed_lane" => &[3, 4],
             "tex_lane" | "tex4_lane" => &[2, 3],
             _ => &[0, 3],
         };

@@ -126,11 +126,14 @@ fn conv_case(gpu: &Gpu, seed: u64, c_in: u32, c_out: u32, h: u32, w: u32, p: Con
     let xt = Tensor::new(gpu.storage_init("x", &x), 0, [c_in, h, w]);
     let rt = Tensor::new(gpu.storage_init("r", &res), 0, [c_out, oh, ow]);
     // Both the kernel Auto picks and the general kernel, on the same data.
-    for path in [ops::ConvPath::Auto, ops::ConvPath::General] {
+    for path in [ops::ConvPath::Auto, ops::ConvPath::Tiled, ops::ConvPath::General] {
         let yt = Tensor::new(gpu.storage("y", (c_out * oh * ow * 4) as u64), 0, [c_out, oh, ow]);
         let ds = ops::conv2d_path(gpu, "t", &xt, &cw, with_res.then_some(&rt), &yt, path).unwrap();
         assert_eq!(ds.len(), 1);
-        let kernel = if path == ops::ConvPath::Auto { ops::conv_kernel_for(&p, c_in, c_out) } else { "general" };
+        let kernel = match path {
+            ops::ConvPath::Auto => ops::conv_kernel_for(&p, c_in, c_out, h, w),
+            _ => "general",
+        };
         if kernel != "general" {
             assert!(ds[0].label.contains(kernel), "{} should use {kernel}", ds[0].label);
         }
@@ -174,6 +177,49 @@ fn tiled_kernels_over_several_strips_and_partial_blocks() {
     conv_case(&g, 104, 8, 8, 12, 12, cp(3, 1, 0, 1, 1, Act::None), false); // 3x3 without padding
     conv_case(&g, 105, 6, 17, 25, 23, cp(3, 1, 1, 1, 1, Act::Silu), true); // 575 px: two 512-px strips
     conv_case(&g, 106, 7, 9, 24, 25, cp(1, 1, 0, 1, 1, Act::Silu), false); // 600 px
+}
+
+#[test]
+fn row_quad_kernels_on_widths_of_multiples_of_4() {
+    // conv_quad.wgsl: widths a multiple of 4 but not of the 8-pixel segment (a half segment at
+    // the row end), odd heights, one-quad rows, c_out not a multiple of 8, residuals, the stem
+    let g = gpu();
+    conv_case(&g, 120, 5, 6, 7, 12, cp(3, 1, 1, 1, 1, Act::Silu), true); // 3 quads: 1.5 segments
+    conv_case(&g, 121, 16, 13, 9, 8, cp(3, 1, 1, 1, 1, Act::Sigmoid), false);
+    conv_case(&g, 122, 3, 16, 5, 4, cp(3, 1, 1, 1, 1, Act::None), true); // one quad per row
+    conv_case(&g, 123, 3, 16, 10, 24, cp(3, 2, 1, 1, 1, Act::Silu), false); // stem: 24 -> 12 wide
+    conv_case(&g, 124, 12, 20, 6, 8, cp(3, 2, 1, 1, 1, Act::Silu), true); // 8 -> 4 wide
+    conv_case(&g, 125, 9, 4, 14, 40, cp(3, 2, 1, 1, 1, Act::Gelu), false); // 40 -> 20: 2.5 segments
+    conv_case(&g, 126, 17, 12, 5, 12, cp(1, 1, 0, 1, 1, Act::Silu), true); // 15 quads: a half segment
+    conv_case(&g, 127, 64, 4, 3, 4, cp(1, 1, 0, 1, 1, Act::None), false); // the rubber class conv: 4 channels
+    conv_case(&g, 128, 7, 33, 2, 2, cp(1, 1, 0, 1, 1, Act::Silu), true); // one quad in all
+    conv_case(&g, 129, 8, 8, 36, 36, cp(3, 1, 1, 1, 1, Act::Silu), true); // several workgroups
+}
+
+#[test]
+fn row_quad_kernels_read_and_write_slices_of_one_buffer() {
+    // The C2f pattern on a quad-aligned plane: input, residual and output are slices of one
+    // buffer; channels outside the output slice must not change.
+    let g = gpu();
+    let mut rng = Rng::new(32);
+    let (h, w) = (6u32, 8u32);
+    let plane = (h * w) as usize;
+    let init = rng.vec(14 * plane, -1.0, 1.0);
+    for (k, kernel) in [(3u32, "conv3x3q"), (1, "conv1x1q")] {
+        let buf = g.storage_init("cat", &init);
+        let all = Tensor::new(buf.clone(), 0, [14, h, w]);
+        let p = cp(k, 1, k / 2, 1, 1, Act::Silu);
+        let wt = rng.vec(5 * 4 * (k * k) as usize, -0.5, 0.5);
+        let bias = rng.vec(5, -0.5, 0.5);
+        let cw = ops::upload_conv(&g, "alias", &wt, &bias, 5, 4, p).unwrap();
+        let ds = ops::conv2d(&g, "alias", &all.channels(0, 4), &cw, Some(&all.channels(4, 5)), &all.channels(9, 5)).unwrap();
+        assert!(ds[0].label.contains(kernel), "{} should use {kernel}", ds[0].label);
+        run(&g, &ds);
+        let (want, _, _) = conv_ref(&init[..4 * plane], 4, 6, 8, &wt, &bias, 5, p, Some(&init[4 * plane..9 * plane]));
+        let out = read(&g, &buf);
+        assert_close(&format!("aliased {kernel}"), &out[9 * plane..], &want, 1e-5);
+        assert_eq!(&out[..9 * plane], &init[..9 * plane], "{kernel}: inputs changed");
+    }
 }
 
 #[test]

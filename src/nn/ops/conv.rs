@@ -104,6 +104,25 @@ struct TiledUniform {
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct QuadUniform {
+    c_in: u32,
+    h: u32,
+    w: u32,
+    x_off: u32,
+    c_out: u32,
+    oh: u32,
+    ow: u32,
+    y_off: u32,
+    segs: u32,
+    n_inv: u32,
+    act: u32,
+    has_res: u32,
+    r_off: u32,
+    _p: [u32; 3],
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct DwUniform {
     c: u32,
     h: u32,
@@ -130,16 +149,36 @@ const TILED_PIXELS: u32 = 8;
 /// Which kernel runs a convolution.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ConvPath {
-    /// The fastest kernel for the shape: register-tiled 1x1 / 3x3 (`conv_tiled.wgsl`) where
-    /// they apply, the general kernel otherwise.
+    /// The fastest kernel for the shape: row-quad 1x1 / 3x3 (`conv_quad.wgsl`) where the
+    /// width is a multiple of 4, register-tiled 1x1 / 3x3 (`conv_tiled.wgsl`) for other
+    /// widths, depthwise (`dwconv.wgsl`), the general kernel otherwise.
     Auto,
+    /// Never the row-quad kernels (the previous best, for before/after benchmarks and tests).
+    Tiled,
     /// Always the general direct kernel (`conv.wgsl`): for tests and before/after benchmarks.
     General,
 }
 
-/// The kernel [`ConvPath::Auto`] picks for these parameters: `"conv1x1"`, `"conv3x3"`,
+/// The kernel [`ConvPath::Auto`] picks for these parameters and an `h`x`w` input whose view
+/// offsets are multiples of 4 (channel slices of a plane of a multiple of 4 pixels always are):
+/// `"conv1x1q"`, `"conv3x3q"`, `"conv3x3s2q"` (row quads), `"conv1x1"`, `"conv3x3"` (tiled),
 /// `"dwconv"` (depthwise: groups == c_in == c_out) or `"general"`.
-pub fn conv_kernel_for(p: &ConvParams, c_in: u32, c_out: u32) -> &'static str {
+pub fn conv_kernel_for(p: &ConvParams, c_in: u32, c_out: u32, h: u32, w: u32) -> &'static str {
+    let tiled = tiled_kernel_for(p, c_in, c_out);
+    let quad_ok = w % 4 == 0 && match p.out_size(h, w) {
+        Some((_, ow)) => ow % 4 == 0,
+        None => false,
+    };
+    match tiled {
+        "conv1x1" if (h * w) % 4 == 0 => "conv1x1q",
+        "conv3x3" if quad_ok && p.pad == 1 && p.stride == 1 => "conv3x3q",
+        "conv3x3" if quad_ok && p.pad == 1 && p.stride == 2 && h % 2 == 0 => "conv3x3s2q",
+        k => k,
+    }
+}
+
+/// The kernel [`ConvPath::Tiled`] picks (the choice before the row-quad kernels).
+fn tiled_kernel_for(p: &ConvParams, c_in: u32, c_out: u32) -> &'static str {
     let dense = p.groups == 1 && p.dilation == 1;
     let halo_ok = (p.kh - 1) * p.dilation <= 18 && (p.kw - 1) * p.dilation <= 18;
     if p.groups > 1 && p.kh == p.kw && p.groups == c_in && p.groups == c_out && p.stride == 1 && halo_ok && p.pad <= 18 {
@@ -152,6 +191,11 @@ pub fn conv_kernel_for(p: &ConvParams, c_in: u32, c_out: u32) -> &'static str {
         "general"
     }
 }
+
+/// Output quads (4 pixels of a row) and output channels per invocation of the row-quad
+/// kernels (fixed in conv_quad.wgsl).
+const QUAD_QUADS: u32 = 4;
+const QUAD_CHANNELS: u32 = 8;
 
 /// `y = act(conv(x) + b) (+ residual)`. `x`, `residual` and `y` may be channel slices, also of
 /// the same buffer (they must not overlap each other in memory).
@@ -186,8 +230,46 @@ pub fn conv2d_path(
     let res_buf = residual.map_or(&y.buffer, |r| &r.buffer);
     let macs = w.c_out as u64 * oh as u64 * ow as u64 * (cin_pg * p.kh * p.kw) as u64;
     let bytes = bytes_of(x.len() as u64 + w.wts.size() / 4 + y.len() as u64 * (1 + residual.is_some() as u64));
-    let kernel = conv_kernel_for(&p, w.c_in, w.c_out);
-    if path == ConvPath::Auto && kernel == "dwconv" {
+    let aligned = x.offset % 4 == 0 && y.offset % 4 == 0 && residual.is_none_or(|r| r.offset % 4 == 0);
+    let kernel = match path {
+        ConvPath::Auto if aligned => conv_kernel_for(&p, w.c_in, w.c_out, x.h(), x.w()),
+        ConvPath::Auto | ConvPath::Tiled => tiled_kernel_for(&p, w.c_in, w.c_out),
+        ConvPath::General => "general",
+    };
+    if kernel.ends_with('q') {
+        let segs = if kernel == "conv1x1q" { 1 } else { (ow / 4).div_ceil(QUAD_QUADS) };
+        let n_inv = if kernel == "conv1x1q" { (oh * ow / 4).div_ceil(QUAD_QUADS) } else { segs * oh };
+        let u = QuadUniform {
+            c_in: w.c_in,
+            h: x.h(),
+            w: x.w(),
+            x_off: x.offset,
+            c_out: w.c_out,
+            oh,
+            ow,
+            y_off: y.offset,
+            segs,
+            n_inv,
+            act: p.act.code(),
+            has_res: residual.is_some() as u32,
+            r_off: residual.map_or(0, |r| r.offset),
+            _p: [0; 3],
+        };
+        let d = make_dispatch_full(
+            gpu,
+            format!("{label} {kernel}"),
+            "conv_quad",
+            kernel,
+            &[],
+            &u,
+            &[(1, &w.wts), (2, &w.bias), (3, &x.buffer), (4, res_buf), (5, &y.buffer)],
+            [n_inv.div_ceil(64), w.c_out.div_ceil(QUAD_CHANNELS), 1],
+            2 * macs,
+            bytes,
+        )?;
+        return Ok(vec![d]);
+    }
+    if kernel == "dwconv" {
         let tiles_x = ow.div_ceil(64);
         let u = DwUniform {
             c: w.c_in,
@@ -221,7 +303,7 @@ pub fn conv2d_path(
         )?;
         return Ok(vec![d]);
     }
-    if path == ConvPath::Auto && kernel != "general" {
+    if kernel != "general" {
         let u = TiledUniform {
             c_in: w.c_in,
             h: x.h(),
