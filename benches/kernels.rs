@@ -64,7 +64,9 @@ fn prepare(gpu: &Gpu, s: &Shape, path: ConvPath) -> Prepared {
     let b = vec![0.01f32; s.c_out as usize];
     let w = ops::upload_conv(gpu, s.name, &wt, &b, s.c_out, s.c_in, s.p).unwrap();
     let (oh, ow) = s.p.out_size(s.hw, s.hw).unwrap();
-    let x = Tensor::new(gpu.storage("x", (s.c_in * s.hw * s.hw) as u64 * 4), 0, [s.c_in, s.hw, s.hw]);
+    // Real data in x (a zero-filled fresh buffer is not what a network reads).
+    let xs: Vec<f32> = (0..(s.c_in * s.hw * s.hw) as usize).map(|i| ((i * 13 % 89) as f32 - 44.0) * 1e-2).collect();
+    let x = Tensor::new(gpu.storage_init("x", &xs), 0, [s.c_in, s.hw, s.hw]);
     let y = Tensor::new(gpu.storage("y", (s.c_out * oh * ow) as u64 * 4), 0, [s.c_out, oh, ow]);
     let res = (s.p.groups > 1).then(|| x.clone()); // the FocalNext depthwise convs carry their skip
     Prepared { ds: ops::conv2d_path(gpu, s.name, &x, &w, res.as_ref(), &y, path).unwrap() }
@@ -133,7 +135,11 @@ fn table(gpu: &Gpu) {
         for path in [ConvPath::Auto, ConvPath::Tiled, ConvPath::General] {
             let p = prepare(gpu, &s, path);
             run_once(gpu, &p.ds, None); // compile + warm up
-            let ms = median((0..runs).map(|_| run_once(gpu, &p.ds, ts.as_ref().map(|(q, b)| (q, b)))).collect());
+            let all: Vec<f64> = (0..runs).map(|_| run_once(gpu, &p.ds, ts.as_ref().map(|(q, b)| (q, b)))).collect();
+            if std::env::var_os("KERNELS_VERBOSE").is_some() {
+                eprintln!("{} {path:?}: {all:.1?}", s.name);
+            }
+            let ms = median(all);
             let flops: u64 = p.ds.iter().map(|d| d.flops).sum();
             let bytes: u64 = p.ds.iter().map(|d| d.bytes).sum();
             row.push((ms, flops as f64 / ms * 1e-6, bytes as f64 / ms * 1e-6));

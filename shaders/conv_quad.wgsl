@@ -220,50 +220,200 @@ fn store_row(cb0: u32, oy: u32, seg: u32, m00: mat4x4<f32>, m01: mat4x4<f32>, m0
     }
 }
 
-// 1x1: the plane is a flat run of quads; one invocation = quads 4i .. 4i + 3 x 8 channels.
+// 1x1: the plane is a flat run of quads; one invocation = quads 8i .. 8i + 7 x 8 channels
+// (16 mat4x4 accumulators: per input channel 8 + 2 loads feed 256 MACs; 4 quads per
+// invocation measured 1.2-1.5x slower).
 @compute @workgroup_size(64)
 fn conv1x1q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let quads = (p.h * p.w) >> 2u;
     let inv = min(wid.x * WG + lid.x, p.n_inv - 1u);
     let live = wid.x * WG + lid.x < p.n_inv;
-    let q0 = inv * 4u;
+    let q0 = inv * 8u;
     let cb0 = 2u * wid.y;
     var m00 = bias_mat(bias[cb0]);
-    var m01 = m00; var m02 = m00; var m03 = m00;
     var m10 = bias_mat(bias[cb0 + 1u]);
-    var m11 = m10; var m12 = m10; var m13 = m10;
+    var m01 = m00; var m02 = m00; var m03 = m00; var m04 = m00; var m05 = m00; var m06 = m00; var m07 = m00;
+    var m11 = m10; var m12 = m10; var m13 = m10; var m14 = m10; var m15 = m10; var m16 = m10; var m17 = m10;
     // quads past the end of the plane read the last quad and are not stored
-    var x0 = (p.x_off >> 2u) + min(q0, quads - 1u);
+    var x0 = (p.x_off >> 2u) + min(q0 + 0u, quads - 1u);
     var x1 = (p.x_off >> 2u) + min(q0 + 1u, quads - 1u);
     var x2 = (p.x_off >> 2u) + min(q0 + 2u, quads - 1u);
     var x3 = (p.x_off >> 2u) + min(q0 + 3u, quads - 1u);
+    var x4 = (p.x_off >> 2u) + min(q0 + 4u, quads - 1u);
+    var x5 = (p.x_off >> 2u) + min(q0 + 5u, quads - 1u);
+    var x6 = (p.x_off >> 2u) + min(q0 + 6u, quads - 1u);
+    var x7 = (p.x_off >> 2u) + min(q0 + 7u, quads - 1u);
     var wa = cb0 * p.c_in;
     var wb = wa + p.c_in;
     for (var ci = 0u; ci < p.c_in; ci++) {
-        let v0 = x[x0]; let v1 = x[x1]; let v2 = x[x2]; let v3 = x[x3];
+        let v0 = x[x0]; let v1 = x[x1]; let v2 = x[x2]; let v3 = x[x3]; let v4 = x[x4]; let v5 = x[x5]; let v6 = x[x6]; let v7 = x[x7];
         let a = wts[wa];
         let b = wts[wb];
         m00 = mac(m00, a, v0); m01 = mac(m01, a, v1); m02 = mac(m02, a, v2); m03 = mac(m03, a, v3);
+        m04 = mac(m04, a, v4); m05 = mac(m05, a, v5); m06 = mac(m06, a, v6); m07 = mac(m07, a, v7);
         m10 = mac(m10, b, v0); m11 = mac(m11, b, v1); m12 = mac(m12, b, v2); m13 = mac(m13, b, v3);
-        x0 += quads; x1 += quads; x2 += quads; x3 += quads;
+        m14 = mac(m14, b, v4); m15 = mac(m15, b, v5); m16 = mac(m16, b, v6); m17 = mac(m17, b, v7);
+        x0 += quads; x1 += quads; x2 += quads; x3 += quads; x4 += quads; x5 += quads; x6 += quads; x7 += quads;
         wa += 1u;
         wb += 1u;
     }
     if (!live) {
         return;
     }
-    store_mat(cb0, q0, m00);
-    store_mat(cb0 + 1u, q0, m10);
-    if (q0 + 1u < quads) {
-        store_mat(cb0, q0 + 1u, m01);
-        store_mat(cb0 + 1u, q0 + 1u, m11);
+    if (q0 + 0u < quads) { store_mat(cb0, q0 + 0u, m00); store_mat(cb0 + 1u, q0 + 0u, m10); }
+    if (q0 + 1u < quads) { store_mat(cb0, q0 + 1u, m01); store_mat(cb0 + 1u, q0 + 1u, m11); }
+    if (q0 + 2u < quads) { store_mat(cb0, q0 + 2u, m02); store_mat(cb0 + 1u, q0 + 2u, m12); }
+    if (q0 + 3u < quads) { store_mat(cb0, q0 + 3u, m03); store_mat(cb0 + 1u, q0 + 3u, m13); }
+    if (q0 + 4u < quads) { store_mat(cb0, q0 + 4u, m04); store_mat(cb0 + 1u, q0 + 4u, m14); }
+    if (q0 + 5u < quads) { store_mat(cb0, q0 + 5u, m05); store_mat(cb0 + 1u, q0 + 5u, m15); }
+    if (q0 + 6u < quads) { store_mat(cb0, q0 + 6u, m06); store_mat(cb0 + 1u, q0 + 6u, m16); }
+    if (q0 + 7u < quads) { store_mat(cb0, q0 + 7u, m07); store_mat(cb0 + 1u, q0 + 7u, m17); }
+}
+
+@compute @workgroup_size(64)
+fn conv3x3q8(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    let inv = min(wid.x * WG + lid.x, p.n_inv - 1u);
+    let live = wid.x * WG + lid.x < p.n_inv;
+    let oy = inv / p.segs;
+    let seg = inv - oy * p.segs;
+    let cb0 = 2u * wid.y;
+    var m00 = bias_mat(bias[cb0]);
+    var m10 = bias_mat(bias[cb0 + 1u]);
+    var m01 = m00; var m02 = m00; var m03 = m00; var m04 = m00; var m05 = m00; var m06 = m00; var m07 = m00;
+    var m11 = m10; var m12 = m10; var m13 = m10; var m14 = m10; var m15 = m10; var m16 = m10; var m17 = m10;
+    let wq = i32(p.w >> 2u);
+    let quads = (p.h * p.w) >> 2u;
+    let qx0 = i32(seg * 8u) - 1;
+    var wb0 = cb0 * p.c_in * 9u;
+    var wb1 = wb0 + p.c_in * 9u;
+    for (var ci = 0u; ci < p.c_in; ci++) {
+        let plane_base = (p.x_off >> 2u) + ci * quads;
+        for (var ky = 0u; ky < 3u; ky++) {
+            let iy = i32(oy) + i32(ky) - 1;
+            let row_ok = iy >= 0 && iy < i32(p.h);
+            let rb = plane_base + u32(clamp(iy, 0, i32(p.h) - 1)) * u32(wq);
+            let q0 = load_quad(rb, row_ok, qx0, wq);
+            let q1 = load_quad(rb, row_ok, qx0 + 1, wq);
+            let q2 = load_quad(rb, row_ok, qx0 + 2, wq);
+            let q3 = load_quad(rb, row_ok, qx0 + 3, wq);
+            let q4 = load_quad(rb, row_ok, qx0 + 4, wq);
+            let q5 = load_quad(rb, row_ok, qx0 + 5, wq);
+            let q6 = load_quad(rb, row_ok, qx0 + 6, wq);
+            let q7 = load_quad(rb, row_ok, qx0 + 7, wq);
+            let q8 = load_quad(rb, row_ok, qx0 + 8, wq);
+            let q9 = load_quad(rb, row_ok, qx0 + 9, wq);
+            let a0 = wts[wb0]; let a1 = wts[wb0 + 1u]; let a2 = wts[wb0 + 2u];
+            let b0 = wts[wb1]; let b1 = wts[wb1 + 1u]; let b2 = wts[wb1 + 2u];
+            m00 = taps_s1(m00, a0, a1, a2, q0, q1, q2);
+            m01 = taps_s1(m01, a0, a1, a2, q1, q2, q3);
+            m02 = taps_s1(m02, a0, a1, a2, q2, q3, q4);
+            m03 = taps_s1(m03, a0, a1, a2, q3, q4, q5);
+            m04 = taps_s1(m04, a0, a1, a2, q4, q5, q6);
+            m05 = taps_s1(m05, a0, a1, a2, q5, q6, q7);
+            m06 = taps_s1(m06, a0, a1, a2, q6, q7, q8);
+            m07 = taps_s1(m07, a0, a1, a2, q7, q8, q9);
+            m10 = taps_s1(m10, b0, b1, b2, q0, q1, q2);
+            m11 = taps_s1(m11, b0, b1, b2, q1, q2, q3);
+            m12 = taps_s1(m12, b0, b1, b2, q2, q3, q4);
+            m13 = taps_s1(m13, b0, b1, b2, q3, q4, q5);
+            m14 = taps_s1(m14, b0, b1, b2, q4, q5, q6);
+            m15 = taps_s1(m15, b0, b1, b2, q5, q6, q7);
+            m16 = taps_s1(m16, b0, b1, b2, q6, q7, q8);
+            m17 = taps_s1(m17, b0, b1, b2, q7, q8, q9);
+            wb0 += 3u;
+            wb1 += 3u;
+        }
     }
-    if (q0 + 2u < quads) {
-        store_mat(cb0, q0 + 2u, m02);
-        store_mat(cb0 + 1u, q0 + 2u, m12);
+    if (!live) {
+        return;
     }
-    if (q0 + 3u < quads) {
-        store_mat(cb0, q0 + 3u, m03);
-        store_mat(cb0 + 1u, q0 + 3u, m13);
+    store_row8(cb0, oy, seg, m00, m01, m02, m03, m04, m05, m06, m07, m10, m11, m12, m13, m14, m15, m16, m17);
+}
+
+// conv3x3s2q for wide rows: 8 output quads per invocation (input quads qx0 .. qx0 + 16).
+@compute @workgroup_size(64)
+fn conv3x3s2q8(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    let inv = min(wid.x * WG + lid.x, p.n_inv - 1u);
+    let live = wid.x * WG + lid.x < p.n_inv;
+    let oy = inv / p.segs;
+    let seg = inv - oy * p.segs;
+    let cb0 = 2u * wid.y;
+    var m00 = bias_mat(bias[cb0]);
+    var m10 = bias_mat(bias[cb0 + 1u]);
+    var m01 = m00; var m02 = m00; var m03 = m00; var m04 = m00; var m05 = m00; var m06 = m00; var m07 = m00;
+    var m11 = m10; var m12 = m10; var m13 = m10; var m14 = m10; var m15 = m10; var m16 = m10; var m17 = m10;
+    let wq = i32(p.w >> 2u);
+    let quads = (p.h * p.w) >> 2u;
+    let qx0 = i32(seg * 16u) - 1;
+    var wb0 = cb0 * p.c_in * 9u;
+    var wb1 = wb0 + p.c_in * 9u;
+    for (var ci = 0u; ci < p.c_in; ci++) {
+        let plane_base = (p.x_off >> 2u) + ci * quads;
+        for (var ky = 0u; ky < 3u; ky++) {
+            let iy = 2 * i32(oy) + i32(ky) - 1;
+            let row_ok = iy >= 0 && iy < i32(p.h);
+            let rb = plane_base + u32(clamp(iy, 0, i32(p.h) - 1)) * u32(wq);
+            let q0 = load_quad(rb, row_ok, qx0, wq);
+            let q1 = load_quad(rb, row_ok, qx0 + 1, wq);
+            let q2 = load_quad(rb, row_ok, qx0 + 2, wq);
+            let q3 = load_quad(rb, row_ok, qx0 + 3, wq);
+            let q4 = load_quad(rb, row_ok, qx0 + 4, wq);
+            let q5 = load_quad(rb, row_ok, qx0 + 5, wq);
+            let q6 = load_quad(rb, row_ok, qx0 + 6, wq);
+            let q7 = load_quad(rb, row_ok, qx0 + 7, wq);
+            let q8 = load_quad(rb, row_ok, qx0 + 8, wq);
+            let q9 = load_quad(rb, row_ok, qx0 + 9, wq);
+            let q10 = load_quad(rb, row_ok, qx0 + 10, wq);
+            let q11 = load_quad(rb, row_ok, qx0 + 11, wq);
+            let q12 = load_quad(rb, row_ok, qx0 + 12, wq);
+            let q13 = load_quad(rb, row_ok, qx0 + 13, wq);
+            let q14 = load_quad(rb, row_ok, qx0 + 14, wq);
+            let q15 = load_quad(rb, row_ok, qx0 + 15, wq);
+            let q16 = load_quad(rb, row_ok, qx0 + 16, wq);
+            let a0 = wts[wb0]; let a1 = wts[wb0 + 1u]; let a2 = wts[wb0 + 2u];
+            let b0 = wts[wb1]; let b1 = wts[wb1 + 1u]; let b2 = wts[wb1 + 2u];
+            m00 = taps_s2(m00, a0, a1, a2, q0, q1, q2);
+            m01 = taps_s2(m01, a0, a1, a2, q2, q3, q4);
+            m02 = taps_s2(m02, a0, a1, a2, q4, q5, q6);
+            m03 = taps_s2(m03, a0, a1, a2, q6, q7, q8);
+            m04 = taps_s2(m04, a0, a1, a2, q8, q9, q10);
+            m05 = taps_s2(m05, a0, a1, a2, q10, q11, q12);
+            m06 = taps_s2(m06, a0, a1, a2, q12, q13, q14);
+            m07 = taps_s2(m07, a0, a1, a2, q14, q15, q16);
+            m10 = taps_s2(m10, b0, b1, b2, q0, q1, q2);
+            m11 = taps_s2(m11, b0, b1, b2, q2, q3, q4);
+            m12 = taps_s2(m12, b0, b1, b2, q4, q5, q6);
+            m13 = taps_s2(m13, b0, b1, b2, q6, q7, q8);
+            m14 = taps_s2(m14, b0, b1, b2, q8, q9, q10);
+            m15 = taps_s2(m15, b0, b1, b2, q10, q11, q12);
+            m16 = taps_s2(m16, b0, b1, b2, q12, q13, q14);
+            m17 = taps_s2(m17, b0, b1, b2, q14, q15, q16);
+            wb0 += 3u;
+            wb1 += 3u;
+        }
     }
+    if (!live) {
+        return;
+    }
+    store_row8(cb0, oy, seg, m00, m01, m02, m03, m04, m05, m06, m07, m10, m11, m12, m13, m14, m15, m16, m17);
+}
+
+// The 8 quads x 8 channels of one invocation of the wide 3x3 kernels: row oy, quads
+// 8 seg .. 8 seg + 7 (those past the row end are not stored).
+fn store_row8(cb0: u32, oy: u32, seg: u32,
+              m00: mat4x4<f32>, m01: mat4x4<f32>, m02: mat4x4<f32>, m03: mat4x4<f32>,
+              m04: mat4x4<f32>, m05: mat4x4<f32>, m06: mat4x4<f32>, m07: mat4x4<f32>,
+              m10: mat4x4<f32>, m11: mat4x4<f32>, m12: mat4x4<f32>, m13: mat4x4<f32>,
+              m14: mat4x4<f32>, m15: mat4x4<f32>, m16: mat4x4<f32>, m17: mat4x4<f32>) {
+    let owq = p.ow >> 2u;
+    let qx = seg * 8u;
+    let qo = oy * owq + qx;
+    if (qx + 0u < owq) { store_mat(cb0, qo + 0u, m00); store_mat(cb0 + 1u, qo + 0u, m10); }
+    if (qx + 1u < owq) { store_mat(cb0, qo + 1u, m01); store_mat(cb0 + 1u, qo + 1u, m11); }
+    if (qx + 2u < owq) { store_mat(cb0, qo + 2u, m02); store_mat(cb0 + 1u, qo + 2u, m12); }
+    if (qx + 3u < owq) { store_mat(cb0, qo + 3u, m03); store_mat(cb0 + 1u, qo + 3u, m13); }
+    if (qx + 4u < owq) { store_mat(cb0, qo + 4u, m04); store_mat(cb0 + 1u, qo + 4u, m14); }
+    if (qx + 5u < owq) { store_mat(cb0, qo + 5u, m05); store_mat(cb0 + 1u, qo + 5u, m15); }
+    if (qx + 6u < owq) { store_mat(cb0, qo + 6u, m06); store_mat(cb0 + 1u, qo + 6u, m16); }
+    if (qx + 7u < owq) { store_mat(cb0, qo + 7u, m07); store_mat(cb0 + 1u, qo + 7u, m17); }
 }

@@ -194,6 +194,11 @@ fn row_quad_kernels_on_widths_of_multiples_of_4() {
     conv_case(&g, 127, 64, 4, 3, 4, cp(1, 1, 0, 1, 1, Act::None), false); // the rubber class conv: 4 channels
     conv_case(&g, 128, 7, 33, 2, 2, cp(1, 1, 0, 1, 1, Act::Silu), true); // one quad in all
     conv_case(&g, 129, 8, 8, 36, 36, cp(3, 1, 1, 1, 1, Act::Silu), true); // several workgroups
+    // the 8-quad kernels: rows of 12 quads and more, partial last segments
+    conv_case(&g, 130, 6, 9, 5, 52, cp(3, 1, 1, 1, 1, Act::Silu), true); // 13 quads: 1 + 5/8 segments
+    conv_case(&g, 131, 5, 16, 9, 96, cp(3, 2, 1, 1, 1, Act::Silu), true); // 96 -> 48 wide: 12 quads
+    conv_case(&g, 132, 3, 12, 7, 120, cp(3, 2, 1, 1, 1, Act::None), false); // 120 -> 60 wide: 15 quads
+    conv_case(&g, 133, 16, 8, 3, 64, cp(3, 1, 1, 1, 1, Act::Silu), false); // exactly 2 segments
 }
 
 #[test]
@@ -340,11 +345,11 @@ fn conv_shape_errors_name_the_op() {
 
 // ---------- transposed conv ----------
 
-#[test]
-fn convt2x2_matches_reference_into_a_slice() {
+/// ConvTranspose2d k2 s2 into channels 1..=co of a (co + 2)-channel buffer, against the reference;
+/// `kernel` is the entry point that must run.
+fn convt_case(seed: u64, ci: usize, co: usize, h: usize, w: usize, kernel: &str) {
     let g = gpu();
-    let mut rng = Rng::new(40);
-    let (ci, co, h, w) = (5usize, 6usize, 3usize, 5usize);
+    let mut rng = Rng::new(seed);
     let x = rng.vec(ci * h * w, -1.0, 1.0);
     let wt = rng.vec(ci * co * 4, -0.5, 0.5);
     let b = rng.vec(co, -0.5, 0.5);
@@ -365,14 +370,24 @@ fn convt2x2_matches_reference_into_a_slice() {
     let xt = Tensor::new(g.storage_init("x", &x), 0, [ci as u32, h as u32, w as u32]);
     let plane = oh * ow;
     let sentinel = -77.0f32;
-    let ybuf = g.storage_init("y", &vec![sentinel; 8 * plane]);
-    let yt = Tensor::new(ybuf.clone(), 0, [8, oh as u32, ow as u32]).channels(1, co as u32);
-    run(&g, &ops::conv_transpose2x2(&g, "proto.up", &xt, &cw, &yt).unwrap());
+    let ybuf = g.storage_init("y", &vec![sentinel; (co + 2) * plane]);
+    let yt = Tensor::new(ybuf.clone(), 0, [co as u32 + 2, oh as u32, ow as u32]).channels(1, co as u32);
+    let ds = ops::conv_transpose2x2(&g, "proto.up", &xt, &cw, &yt).unwrap();
+    assert!(ds[0].label.ends_with(kernel), "{} should use {kernel}", ds[0].label);
+    run(&g, &ds);
     let out = read(&g, &ybuf);
-    assert_close("convt2x2", &out[plane..(1 + co) * plane], &want, 1e-5);
+    assert_close(&format!("{kernel} {h}x{w}"), &out[plane..(1 + co) * plane], &want, 1e-5);
     assert!(out[..plane].iter().chain(&out[(1 + co) * plane..]).all(|&v| v == sentinel));
     let bad = Tensor::new(ybuf, 0, [co as u32, oh as u32, ow as u32 + 1]);
     assert!(ops::conv_transpose2x2(&g, "proto.up", &xt, &cw, &bad).is_err());
+}
+
+#[test]
+fn convt2x2_matches_reference_into_a_slice() {
+    convt_case(40, 5, 6, 3, 5, "convt2x2"); // width not a multiple of 4: the per-pixel kernel
+    convt_case(41, 5, 6, 3, 8, "convt2x2q"); // 6 quads: 3 invocations
+    convt_case(42, 9, 7, 5, 12, "convt2x2q"); // 15 quads: the last invocation has one
+    convt_case(43, 16, 8, 20, 20, "convt2x2q"); // several workgroups
 }
 
 // ---------- pooling, upsample, copy ----------

@@ -48,6 +48,15 @@ struct LayerTime {
     dispatches: usize,
 }
 
+/// One dispatch of the profiled pass (the kernel-level view under the per-layer table).
+#[derive(serde::Serialize)]
+struct KernelTime {
+    layer: usize,
+    label: String,
+    ms: f64,
+    gflop_per_s: f64,
+}
+
 #[derive(serde::Serialize)]
 struct Report {
     adapter: String,
@@ -63,6 +72,8 @@ struct Report {
     timing: crate::gpu::profiler::TimingSource,
     profiled_total_ms: f64,
     layers: Vec<LayerTime>,
+    /// Every dispatch of the profiled pass, in execution order.
+    kernels: Vec<KernelTime>,
     activation_bytes_with_reuse: u64,
     activation_bytes_without_reuse: u64,
     pooled_buffers: usize,
@@ -128,7 +139,14 @@ pub fn run(args: Args) -> Result<()> {
         })
         .collect();
     let mut bytes = vec![0u64; nl];
+    let mut kernels = Vec::with_capacity(per.len());
     for ((d, &l), &ms) in s.dispatches().iter().zip(s.dispatch_layers()).zip(&per) {
+        kernels.push(KernelTime {
+            layer: l,
+            label: d.label.clone(),
+            ms,
+            gflop_per_s: if ms > 0.0 { d.flops as f64 / 1e6 / ms } else { 0.0 },
+        });
         layers[l].ms += ms;
         layers[l].gflops += d.flops as f64 / 1e9;
         layers[l].dispatches += 1;
@@ -152,6 +170,7 @@ pub fn run(args: Args) -> Result<()> {
         model_gflop: flops / 1e9,
         timing: prof.source(),
         profiled_total_ms: per.iter().sum(),
+        kernels,
         activation_bytes_with_reuse: s.plan.bytes_with_reuse,
         activation_bytes_without_reuse: s.plan.bytes_without_reuse,
         pooled_buffers: s.plan.buffers.len(),

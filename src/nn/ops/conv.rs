@@ -161,18 +161,24 @@ pub enum ConvPath {
 
 /// The kernel [`ConvPath::Auto`] picks for these parameters and an `h`x`w` input whose view
 /// offsets are multiples of 4 (channel slices of a plane of a multiple of 4 pixels always are):
-/// `"conv1x1q"`, `"conv3x3q"`, `"conv3x3s2q"` (row quads), `"conv1x1"`, `"conv3x3"` (tiled),
-/// `"dwconv"` (depthwise: groups == c_in == c_out) or `"general"`.
+/// the row-quad kernels of conv_quad.wgsl `"conv1x1q"`, `"conv3x3q"` / `"conv3x3q8"` and
+/// `"conv3x3s2q"` / `"conv3x3s2q8"` (4 or 8 output quads per invocation), the tiled
+/// `"conv1x1"` / `"conv3x3"` for other widths, `"dwconv"` (depthwise: groups == c_in ==
+/// c_out) or `"general"`.
 pub fn conv_kernel_for(p: &ConvParams, c_in: u32, c_out: u32, h: u32, w: u32) -> &'static str {
     let tiled = tiled_kernel_for(p, c_in, c_out);
-    let quad_ok = w % 4 == 0 && match p.out_size(h, w) {
-        Some((_, ow)) => ow % 4 == 0,
-        None => false,
+    let ow = match p.out_size(h, w) {
+        Some((_, ow)) if w % 4 == 0 && ow % 4 == 0 => ow,
+        _ => 0,
     };
+    // 8 output quads per invocation where a row holds at least 12: measured 1.2-1.3x the
+    // 4-quad kernels on rows of 20-80 quads; on shorter rows the partly empty last segment
+    // eats the gain.
+    let wide = ow / 4 >= 12;
     match tiled {
         "conv1x1" if (h * w) % 4 == 0 => "conv1x1q",
-        "conv3x3" if quad_ok && p.pad == 1 && p.stride == 1 => "conv3x3q",
-        "conv3x3" if quad_ok && p.pad == 1 && p.stride == 2 && h % 2 == 0 => "conv3x3s2q",
+        "conv3x3" if ow > 0 && p.pad == 1 && p.stride == 1 => if wide { "conv3x3q8" } else { "conv3x3q" },
+        "conv3x3" if ow > 0 && p.pad == 1 && p.stride == 2 && h % 2 == 0 => if wide { "conv3x3s2q8" } else { "conv3x3s2q" },
         k => k,
     }
 }
@@ -192,9 +198,7 @@ fn tiled_kernel_for(p: &ConvParams, c_in: u32, c_out: u32) -> &'static str {
     }
 }
 
-/// Output quads (4 pixels of a row) and output channels per invocation of the row-quad
-/// kernels (fixed in conv_quad.wgsl).
-const QUAD_QUADS: u32 = 4;
+/// Output channels per invocation of the row-quad kernels (fixed in conv_quad.wgsl).
 const QUAD_CHANNELS: u32 = 8;
 
 /// `y = act(conv(x) + b) (+ residual)`. `x`, `residual` and `y` may be channel slices, also of
@@ -236,9 +240,11 @@ pub fn conv2d_path(
         ConvPath::Auto | ConvPath::Tiled => tiled_kernel_for(&p, w.c_in, w.c_out),
         ConvPath::General => "general",
     };
-    if kernel.ends_with('q') {
-        let segs = if kernel == "conv1x1q" { 1 } else { (ow / 4).div_ceil(QUAD_QUADS) };
-        let n_inv = if kernel == "conv1x1q" { (oh * ow / 4).div_ceil(QUAD_QUADS) } else { segs * oh };
+    if kernel.ends_with('q') || kernel.ends_with("q8") {
+        // output quads per invocation: 8 for the 1x1 and the wide 3x3 kernels, 4 otherwise
+        let per = if kernel == "conv1x1q" || kernel.ends_with("q8") { 8 } else { 4 };
+        let segs = if kernel == "conv1x1q" { 1 } else { (ow / 4).div_ceil(per) };
+        let n_inv = if kernel == "conv1x1q" { (oh * ow / 4).div_ceil(per) } else { segs * oh };
         let u = QuadUniform {
             c_in: w.c_in,
             h: x.h(),

@@ -60,14 +60,17 @@ pub fn conv_transpose2x2(gpu: &Gpu, label: &str, x: &Tensor, w: &ConvTWeights, y
     check_shape(label, "output", y, [w.c_out, 2 * x.h(), 2 * x.w()])?;
     let u = ConvTUniform { c_in: w.c_in, h: x.h(), w: x.w(), x_off: x.offset, c_out: w.c_out, y_off: y.offset, _p: [0; 2] };
     let macs = y.len() as u64 * w.c_in as u64;
+    // The row-quad kernel wherever the input rows are whole quads (convt.wgsl).
+    let quads = x.w() % 4 == 0 && x.offset % 4 == 0 && y.offset % 4 == 0;
+    let (entry, gx) = if quads { ("convt2x2q", (x.plane() / 4).div_ceil(2).div_ceil(64)) } else { ("convt2x2", x.plane().div_ceil(64)) };
     let d = make_dispatch(
         gpu,
-        format!("{label} convt2x2"),
+        format!("{label} {entry}"),
         "convt",
-        "convt2x2",
+        entry,
         &u,
         &[&w.wts, &w.bias, &x.buffer, &y.buffer],
-        [x.plane().div_ceil(64), w.c_out.div_ceil(4), 1],
+        [gx, w.c_out.div_ceil(4), 1],
         2 * macs,
         bytes_of(x.len() as u64 + y.len() as u64 + w.wts.size() / 4),
     )?;
