@@ -22,14 +22,20 @@
 // Measured: 13-17 GFLOP/s on the 3x3 layers of yolov8n-seg/rubber, 1.5-2.9x conv_tiled.wgsl.
 //
 // Weights use conv.wgsl's packing: `[cob4][c_in][kh*kw]` vec4 over 4 output channels, padded
-// at upload to an even number of blocks, so blocks 2*wid.y and 2*wid.y + 1 always exist.
+// at upload to an even number of blocks, so blocks 2 cb and 2 cb + 1 of every 8-channel
+// group cb always exist.
+//
+// Work items: invocation g computes item `inv` = g mod n_inv of the plane for the 8-channel
+// group cb = g / n_inv, so the groups of one conv share workgroups. With one workgroup row per
+// channel group (as conv_tiled.wgsl) a 20x20 P5 map filled 13 of 64 lanes of its workgroups;
+// flattening made those layers 2-4x faster.
 //#include "include/activations"
 
 struct Params {
     c_in: u32, h: u32, w: u32, x_off: u32,
     c_out: u32, oh: u32, ow: u32, y_off: u32,
-    segs: u32, n_inv: u32, act: u32, has_res: u32,
-    r_off: u32, _p0: u32, _p1: u32, _p2: u32,
+    segs: u32, n_inv: u32, _act: u32, _has_res: u32,
+    r_off: u32, n_cb: u32, _p1: u32, _p2: u32,
 }
 
 // Bindings as include/conv_bindings.wgsl, with the activations typed as quads; the element
@@ -41,7 +47,29 @@ struct Params {
 @group(0) @binding(4) var<storage, read_write> res: array<vec4<f32>>;
 @group(0) @binding(5) var<storage, read_write> y: array<vec4<f32>>;
 
-const WG: u32 = 64u;
+// The epilogue is chosen by pipeline constants, not uniforms: ACT as `Act::code()`, HAS_RES
+// for a residual added after the activation. Lavapipe recompiled these kernels at every
+// dispatch while the activation was a uniform (see runtime_count), and the constant lets the
+// compiler drop the unused activations.
+override ACT: u32 = 1u;
+override HAS_RES: bool = false;
+
+// The input-channel count as a runtime value. Lavapipe specialises a compute shader on the
+// uniform values that decide its top-level loop trip counts and branches (NIR uniform
+// inlining) and re-specialises it whenever they change: every layer, and every submit in a
+// benchmark loop. That recompiled the 4-quad kernels at each dispatch (about 40 ms from Mesa's
+// shader disk cache, over a second without it: `MESA_SHADER_CACHE_DISABLE=true` shows it).
+// A count that also depends on the invocation id is not a uniform-only value, so the shader
+// is compiled once.
+fn runtime_count(n: u32, g: u32) -> u32 {
+    return select(n, 0u, g == 0xffffffffu);
+}
+
+// (item, 8-channel group) of invocation g.
+fn work_item(g: u32) -> vec2<u32> {
+    let cb = g / p.n_inv;
+    return vec2<u32>(g - cb * p.n_inv, cb);
+}
 
 // Output quad `q` (counted in quads of the output plane) of channel co, with the epilogue.
 fn store_quad(co: u32, q: u32, v: vec4<f32>) {
@@ -49,8 +77,8 @@ fn store_quad(co: u32, q: u32, v: vec4<f32>) {
         return;
     }
     let o = co * ((p.oh * p.ow) >> 2u) + q;
-    var r = apply_act4(v, p.act);
-    if (p.has_res != 0u) {
+    var r = apply_act4(v, ACT);
+    if (HAS_RES) {
         r += res[(p.r_off >> 2u) + o];
     }
     y[(p.y_off >> 2u) + o] = r;
@@ -89,12 +117,18 @@ fn store_mat(cb: u32, q: u32, m: mat4x4<f32>) {
 }
 
 @compute @workgroup_size(64)
-fn conv3x3q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
-    let inv = min(wid.x * WG + lid.x, p.n_inv - 1u);
-    let live = wid.x * WG + lid.x < p.n_inv;
+fn conv3x3q(@builtin(global_invocation_id) gid: vec3<u32>) {
+    // Invocations past the last item leave at once. This also puts everything below inside a
+    // per-invocation branch, so no loop or branch of the kernel is "top-level and uniform-only"
+    // (see runtime_count).
+    if (gid.x >= p.n_inv * p.n_cb) {
+        return;
+    }
+    let it = work_item(gid.x);
+    let inv = it.x;
     let oy = inv / p.segs;
     let seg = inv - oy * p.segs;
-    let cb0 = 2u * wid.y;
+    let cb0 = 2u * it.y;
     var m00 = bias_mat(bias[cb0]);
     var m01 = m00; var m02 = m00; var m03 = m00;
     var m10 = bias_mat(bias[cb0 + 1u]);
@@ -104,7 +138,8 @@ fn conv3x3q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id)
     let qx0 = i32(seg * 4u) - 1;
     var wb0 = cb0 * p.c_in * 9u;
     var wb1 = wb0 + p.c_in * 9u;
-    for (var ci = 0u; ci < p.c_in; ci++) {
+    let c_in = runtime_count(p.c_in, gid.x);
+    for (var ci = 0u; ci < c_in; ci++) {
         let plane_base = (p.x_off >> 2u) + ci * quads;
         for (var ky = 0u; ky < 3u; ky++) {
             let iy = i32(oy) + i32(ky) - 1;
@@ -130,9 +165,6 @@ fn conv3x3q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id)
             wb1 += 3u;
         }
     }
-    if (!live) {
-        return;
-    }
     store_row(cb0, oy, seg, m00, m01, m02, m03, m10, m11, m12, m13);
 }
 
@@ -147,12 +179,18 @@ fn taps_s2(m: mat4x4<f32>, wl: vec4<f32>, wm: vec4<f32>, wr: vec4<f32>, a: vec4<
 }
 
 @compute @workgroup_size(64)
-fn conv3x3s2q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
-    let inv = min(wid.x * WG + lid.x, p.n_inv - 1u);
-    let live = wid.x * WG + lid.x < p.n_inv;
+fn conv3x3s2q(@builtin(global_invocation_id) gid: vec3<u32>) {
+    // Invocations past the last item leave at once. This also puts everything below inside a
+    // per-invocation branch, so no loop or branch of the kernel is "top-level and uniform-only"
+    // (see runtime_count).
+    if (gid.x >= p.n_inv * p.n_cb) {
+        return;
+    }
+    let it = work_item(gid.x);
+    let inv = it.x;
     let oy = inv / p.segs;
     let seg = inv - oy * p.segs;
-    let cb0 = 2u * wid.y;
+    let cb0 = 2u * it.y;
     var m00 = bias_mat(bias[cb0]);
     var m01 = m00; var m02 = m00; var m03 = m00;
     var m10 = bias_mat(bias[cb0 + 1u]);
@@ -162,7 +200,8 @@ fn conv3x3s2q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
     let qx0 = i32(seg * 8u) - 1; // 4 output quads read input quads qx0 .. qx0 + 8
     var wb0 = cb0 * p.c_in * 9u;
     var wb1 = wb0 + p.c_in * 9u;
-    for (var ci = 0u; ci < p.c_in; ci++) {
+    let c_in = runtime_count(p.c_in, gid.x);
+    for (var ci = 0u; ci < c_in; ci++) {
         let plane_base = (p.x_off >> 2u) + ci * quads;
         for (var ky = 0u; ky < 3u; ky++) {
             let iy = 2 * i32(oy) + i32(ky) - 1;
@@ -190,9 +229,6 @@ fn conv3x3s2q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
             wb0 += 3u;
             wb1 += 3u;
         }
-    }
-    if (!live) {
-        return;
     }
     store_row(cb0, oy, seg, m00, m01, m02, m03, m10, m11, m12, m13);
 }
@@ -224,12 +260,18 @@ fn store_row(cb0: u32, oy: u32, seg: u32, m00: mat4x4<f32>, m01: mat4x4<f32>, m0
 // (16 mat4x4 accumulators: per input channel 8 + 2 loads feed 256 MACs; 4 quads per
 // invocation measured 1.2-1.5x slower).
 @compute @workgroup_size(64)
-fn conv1x1q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+fn conv1x1q(@builtin(global_invocation_id) gid: vec3<u32>) {
     let quads = (p.h * p.w) >> 2u;
-    let inv = min(wid.x * WG + lid.x, p.n_inv - 1u);
-    let live = wid.x * WG + lid.x < p.n_inv;
+    // Invocations past the last item leave at once. This also puts everything below inside a
+    // per-invocation branch, so no loop or branch of the kernel is "top-level and uniform-only"
+    // (see runtime_count).
+    if (gid.x >= p.n_inv * p.n_cb) {
+        return;
+    }
+    let it = work_item(gid.x);
+    let inv = it.x;
     let q0 = inv * 8u;
-    let cb0 = 2u * wid.y;
+    let cb0 = 2u * it.y;
     var m00 = bias_mat(bias[cb0]);
     var m10 = bias_mat(bias[cb0 + 1u]);
     var m01 = m00; var m02 = m00; var m03 = m00; var m04 = m00; var m05 = m00; var m06 = m00; var m07 = m00;
@@ -245,7 +287,8 @@ fn conv1x1q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id)
     var x7 = (p.x_off >> 2u) + min(q0 + 7u, quads - 1u);
     var wa = cb0 * p.c_in;
     var wb = wa + p.c_in;
-    for (var ci = 0u; ci < p.c_in; ci++) {
+    let c_in = runtime_count(p.c_in, gid.x);
+    for (var ci = 0u; ci < c_in; ci++) {
         let v0 = x[x0]; let v1 = x[x1]; let v2 = x[x2]; let v3 = x[x3]; let v4 = x[x4]; let v5 = x[x5]; let v6 = x[x6]; let v7 = x[x7];
         let a = wts[wa];
         let b = wts[wb];
@@ -256,9 +299,6 @@ fn conv1x1q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id)
         x0 += quads; x1 += quads; x2 += quads; x3 += quads; x4 += quads; x5 += quads; x6 += quads; x7 += quads;
         wa += 1u;
         wb += 1u;
-    }
-    if (!live) {
-        return;
     }
     if (q0 + 0u < quads) { store_mat(cb0, q0 + 0u, m00); store_mat(cb0 + 1u, q0 + 0u, m10); }
     if (q0 + 1u < quads) { store_mat(cb0, q0 + 1u, m01); store_mat(cb0 + 1u, q0 + 1u, m11); }
@@ -271,12 +311,18 @@ fn conv1x1q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id)
 }
 
 @compute @workgroup_size(64)
-fn conv3x3q8(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
-    let inv = min(wid.x * WG + lid.x, p.n_inv - 1u);
-    let live = wid.x * WG + lid.x < p.n_inv;
+fn conv3x3q8(@builtin(global_invocation_id) gid: vec3<u32>) {
+    // Invocations past the last item leave at once. This also puts everything below inside a
+    // per-invocation branch, so no loop or branch of the kernel is "top-level and uniform-only"
+    // (see runtime_count).
+    if (gid.x >= p.n_inv * p.n_cb) {
+        return;
+    }
+    let it = work_item(gid.x);
+    let inv = it.x;
     let oy = inv / p.segs;
     let seg = inv - oy * p.segs;
-    let cb0 = 2u * wid.y;
+    let cb0 = 2u * it.y;
     var m00 = bias_mat(bias[cb0]);
     var m10 = bias_mat(bias[cb0 + 1u]);
     var m01 = m00; var m02 = m00; var m03 = m00; var m04 = m00; var m05 = m00; var m06 = m00; var m07 = m00;
@@ -286,7 +332,8 @@ fn conv3x3q8(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id
     let qx0 = i32(seg * 8u) - 1;
     var wb0 = cb0 * p.c_in * 9u;
     var wb1 = wb0 + p.c_in * 9u;
-    for (var ci = 0u; ci < p.c_in; ci++) {
+    let c_in = runtime_count(p.c_in, gid.x);
+    for (var ci = 0u; ci < c_in; ci++) {
         let plane_base = (p.x_off >> 2u) + ci * quads;
         for (var ky = 0u; ky < 3u; ky++) {
             let iy = i32(oy) + i32(ky) - 1;
@@ -324,20 +371,23 @@ fn conv3x3q8(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id
             wb1 += 3u;
         }
     }
-    if (!live) {
-        return;
-    }
     store_row8(cb0, oy, seg, m00, m01, m02, m03, m04, m05, m06, m07, m10, m11, m12, m13, m14, m15, m16, m17);
 }
 
 // conv3x3s2q for wide rows: 8 output quads per invocation (input quads qx0 .. qx0 + 16).
 @compute @workgroup_size(64)
-fn conv3x3s2q8(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
-    let inv = min(wid.x * WG + lid.x, p.n_inv - 1u);
-    let live = wid.x * WG + lid.x < p.n_inv;
+fn conv3x3s2q8(@builtin(global_invocation_id) gid: vec3<u32>) {
+    // Invocations past the last item leave at once. This also puts everything below inside a
+    // per-invocation branch, so no loop or branch of the kernel is "top-level and uniform-only"
+    // (see runtime_count).
+    if (gid.x >= p.n_inv * p.n_cb) {
+        return;
+    }
+    let it = work_item(gid.x);
+    let inv = it.x;
     let oy = inv / p.segs;
     let seg = inv - oy * p.segs;
-    let cb0 = 2u * wid.y;
+    let cb0 = 2u * it.y;
     var m00 = bias_mat(bias[cb0]);
     var m10 = bias_mat(bias[cb0 + 1u]);
     var m01 = m00; var m02 = m00; var m03 = m00; var m04 = m00; var m05 = m00; var m06 = m00; var m07 = m00;
@@ -347,7 +397,8 @@ fn conv3x3s2q8(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_
     let qx0 = i32(seg * 16u) - 1;
     var wb0 = cb0 * p.c_in * 9u;
     var wb1 = wb0 + p.c_in * 9u;
-    for (var ci = 0u; ci < p.c_in; ci++) {
+    let c_in = runtime_count(p.c_in, gid.x);
+    for (var ci = 0u; ci < c_in; ci++) {
         let plane_base = (p.x_off >> 2u) + ci * quads;
         for (var ky = 0u; ky < 3u; ky++) {
             let iy = 2 * i32(oy) + i32(ky) - 1;
@@ -391,9 +442,6 @@ fn conv3x3s2q8(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_
             wb0 += 3u;
             wb1 += 3u;
         }
-    }
-    if (!live) {
-        return;
     }
     store_row8(cb0, oy, seg, m00, m01, m02, m03, m04, m05, m06, m07, m10, m11, m12, m13, m14, m15, m16, m17);
 }

@@ -118,7 +118,8 @@ struct QuadUniform {
     act: u32,
     has_res: u32,
     r_off: u32,
-    _p: [u32; 3],
+    n_cb: u32,
+    _p: [u32; 2],
 }
 
 #[repr(C)]
@@ -259,17 +260,18 @@ pub fn conv2d_path(
             act: p.act.code(),
             has_res: residual.is_some() as u32,
             r_off: residual.map_or(0, |r| r.offset),
-            _p: [0; 3],
+            n_cb: w.c_out.div_ceil(QUAD_CHANNELS),
+            _p: [0; 2],
         };
         let d = make_dispatch_full(
             gpu,
             format!("{label} {kernel}"),
             "conv_quad",
             kernel,
-            &[],
+            &[("ACT", p.act.code() as f64), ("HAS_RES", residual.is_some() as u32 as f64)],
             &u,
             &[(1, &w.wts), (2, &w.bias), (3, &x.buffer), (4, res_buf), (5, &y.buffer)],
-            [n_inv.div_ceil(64), w.c_out.div_ceil(QUAD_CHANNELS), 1],
+            [(n_inv * w.c_out.div_ceil(QUAD_CHANNELS)).div_ceil(64), 1, 1],
             2 * macs,
             bytes,
         )?;
