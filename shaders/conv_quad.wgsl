@@ -465,3 +465,4 @@ fn store_row8(cb0: u32, oy: u32, seg: u32,
     if (qx + 6u < owq) { store_mat(cb0, qo + 6u, m06); store_mat(cb0 + 1u, qo + 6u, m16); }
     if (qx + 7u < owq) { store_mat(cb0, qo + 7u, m07); store_mat(cb0 + 1u, qo + 7u, m17); }
 }
+

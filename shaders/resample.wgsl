@@ -67,3 +67,27 @@ fn copy(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     }
     y[p.y_off + i] = x[p.x_off + i];
 }
+
+// upsample_nearest by 2 for rows of whole quads (input width a multiple of 4, offsets
+// multiples of 4): one invocation = one input quad, written as 4 output quads. On lavapipe a
+// load or store costs per lane whatever its width (conv_quad.wgsl), so this is 1 load and 4
+// stores where the per-element kernel does 16 of each. Grid: (quad column, row, channel).
+@group(0) @binding(1) var<storage, read_write> xq: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read_write> yq: array<vec4<f32>>;
+
+@compute @workgroup_size(256)
+fn upsample2x_quad(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let wq = p.w >> 2u;
+    if (gid.x >= wq) {
+        return;
+    }
+    let v = xq[((p.x_off + gid.z * p.h * p.w) >> 2u) + gid.y * wq + gid.x];
+    let lo = vec4<f32>(v.x, v.x, v.y, v.y);
+    let hi = vec4<f32>(v.z, v.z, v.w, v.w);
+    let owq = p.ow >> 2u;
+    let o = ((p.y_off + gid.z * p.oh * p.ow) >> 2u) + 2u * gid.y * owq + 2u * gid.x;
+    yq[o] = lo;
+    yq[o + 1u] = hi;
+    yq[o + owq] = lo;
+    yq[o + owq + 1u] = hi;
+}

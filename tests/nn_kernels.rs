@@ -458,9 +458,15 @@ fn sppf_chain_writes_concat_slices() {
 
 #[test]
 fn upsample_nearest_and_copy_into_slices() {
+    upsample_copy_case(60, 5, "upsample2x"); // per element
+    upsample_copy_case(62, 8, "upsample2xq"); // rows of whole quads
+    upsample_copy_case(63, 1028, "upsample2xq"); // 257 quads: two workgroups per row
+}
+
+fn upsample_copy_case(seed: u64, w: usize, entry: &str) {
     let g = gpu();
-    let mut rng = Rng::new(60);
-    let (c, h, w) = (3usize, 3usize, 5usize);
+    let mut rng = Rng::new(seed);
+    let (c, h) = (3usize, 3usize);
     let x = rng.vec(c * h * w, -1.0, 1.0);
     let xt = Tensor::new(g.storage_init("x", &x), 0, [c as u32, h as u32, w as u32]);
     let (oh, ow) = (2 * h, 2 * w);
@@ -469,6 +475,7 @@ fn upsample_nearest_and_copy_into_slices() {
     let cat = g.storage_init("cat", &vec![sentinel; 7 * plane]);
     let catt = Tensor::new(cat.clone(), 0, [7, oh as u32, ow as u32]);
     let mut ds = ops::upsample_nearest(&g, "up", &xt, 2, &catt.channels(2, 3)).unwrap();
+    assert!(ds[0].label.ends_with(entry), "{} should use {entry}", ds[0].label);
     // and a copy of those upsampled channels into channels 5..7 (2 of them: a sub-slice)
     ds.extend(ops::copy(&g, "cp", &catt.channels(3, 2), &catt.channels(5, 2)).unwrap());
     run(&g, &ds);

@@ -40,7 +40,11 @@ fn uniform(x: &Tensor, y: &Tensor) -> ResampleUniform {
 fn prepare(gpu: &Gpu, label: String, entry: &str, u: ResampleUniform, x: &Tensor, y: &Tensor, flops: u64) -> Result<Vec<Dispatch>> {
     let bytes = bytes_of(x.len() as u64 + y.len() as u64);
     // copy is flat; maxpool and upsample take a (column, row, channel) grid
-    let groups = if entry == "copy" { groups_1d(y.len(), 256) } else { [y.w().div_ceil(256), y.h(), y.c()] };
+    let groups = match entry {
+        "copy" => groups_1d(y.len(), 256),
+        "upsample2x_quad" => [(x.w() / 4).div_ceil(256), x.h(), x.c()],
+        _ => [y.w().div_ceil(256), y.h(), y.c()],
+    };
     let d = make_dispatch(gpu, label, "resample", entry, &u, &[&x.buffer, &y.buffer], groups, flops, bytes)?;
     Ok(vec![d])
 }
@@ -73,7 +77,10 @@ pub fn upsample_nearest(gpu: &Gpu, label: &str, x: &Tensor, scale: u32, y: &Tens
     check_shape(label, "output", y, [x.c(), x.h() * scale, x.w() * scale])?;
     let mut u = uniform(x, y);
     u.scale = scale;
-    prepare(gpu, format!("{label} upsample{scale}x"), "upsample_nearest", u, x, y, 0)
+    let quads = scale == 2 && x.w() % 4 == 0 && x.offset % 4 == 0 && y.offset % 4 == 0;
+    let entry = if quads { "upsample2x_quad" } else { "upsample_nearest" };
+    let tag = if quads { "q" } else { "" };
+    prepare(gpu, format!("{label} upsample{scale}x{tag}"), entry, u, x, y, 0)
 }
 
 /// Copy `x` into `y` (same shape; either may be a channel slice).
