@@ -9,17 +9,22 @@
 // nearly independent of the load's width: a vec4 load costs about half of four scalar loads
 // (`cargo run --release --example lavapipe_probe`: 0.50 vs 1.06 ns per float). So:
 //   - activations are read as vec4 "quads" = 4 consecutive pixels of one row;
-//   - one invocation computes 4 quads (16 pixels) of one output row for 8 output channels;
-//   - a 3x3 stride-1 row of taps over 4 quads needs 6 input quads (3 x 6 loads per input
-//     channel instead of 9 x 16 scalar loads), the shifted taps are register shuffles (free:
-//     lavapipe keeps each vec4 component in its own SIMD register);
-//   - every weight vec4 (4 output channels of one tap) feeds 16 pixels, every input quad
+//   - one invocation computes QN quads (4 QN pixels) of one output row for 8 output channels;
+//   - a 3x3 stride-1 row of taps over QN quads needs QN + 2 input quads (3 (QN + 2) loads per
+//     input channel instead of 9 x 4 QN scalar loads), the shifted taps are register shuffles
+//     (free: lavapipe keeps each vec4 component in its own SIMD register);
+//   - every weight vec4 (4 output channels of one tap) feeds 4 QN pixels, every input quad
 //     feeds 8 output channels.
-// The accumulators are 8 mat4x4 (column k = output channel k of a block of 4, one quad): 128
-// floats, written as named variables passed by value. The same tile kept in
-// `array<vec4<f32>, N>` variables indexed in loops over pipeline-constant counts ran 2-2.5x
-// slower (the arrays were not all promoted to registers), and `mat4x4` keeps the code short.
-// Measured: 13-17 GFLOP/s on the 3x3 layers of yolov8n-seg/rubber, 1.5-2.9x conv_tiled.wgsl.
+// The accumulators are 2 QN mat4x4 (column k = output channel k of a block of 4, one quad):
+// 256 floats at QN = 8. QN (4, 5 or 8) is a pipeline constant the Rust side picks per layer
+// so that the row splits into segments with little waste (20 = 4 x 5 quads, 40 = 5 x 8, ...).
+//
+// Loops over QN. The arrays only become registers when lavapipe unrolls the loops that index
+// them, and it does so when the trip count equals the array length: every such loop runs to
+// the array length (8, 10, 17) and skips the iterations at or past QN with a branch on the
+// constant, which the compiler removes. Loops of QN iterations over arrays of 8 left the
+// arrays in memory and ran 4-5x slower at QN = 4 and 5 (8 was as fast as hand-unrolled code).
+// Measured: 15-29 GFLOP/s on the 3x3 layers of yolov8n-seg/rubber, 2-3x conv_tiled.wgsl.
 //
 // Weights use conv.wgsl's packing: `[cob4][c_in][kh*kw]` vec4 over 4 output channels, padded
 // at upload to an even number of blocks, so blocks 2 cb and 2 cb + 1 of every 8-channel
@@ -53,6 +58,8 @@ struct Params {
 // compiler drop the unused activations.
 override ACT: u32 = 1u;
 override HAS_RES: bool = false;
+// Output quads per invocation, 1 ..= 8 (the accumulator arrays hold 8).
+override QN: u32 = 8u;
 
 // The input-channel count as a runtime value. Lavapipe specialises a compute shader on the
 // uniform values that decide its top-level loop trip counts and branches (NIR uniform
@@ -116,56 +123,95 @@ fn store_mat(cb: u32, q: u32, m: mat4x4<f32>) {
     store_quad(4u * cb + 3u, q, m[3]);
 }
 
+
+// The accumulators of one invocation: output channel blocks a (2 cb) and b (2 cb + 1).
+struct Acc {
+    a: array<mat4x4<f32>, 8>,
+    b: array<mat4x4<f32>, 8>,
+}
+
+fn init_acc(cb0: u32) -> Acc {
+    var m: Acc;
+    let ba = bias_mat(bias[cb0]);
+    let bb = bias_mat(bias[cb0 + 1u]);
+    for (var j = 0u; j < 8u; j++) {
+        if (j < QN) {
+            m.a[j] = ba;
+            m.b[j] = bb;
+        }
+    }
+    return m;
+}
+
+// Quads q0 .. q0 + QN - 1 of the output plane, of which the first n_valid exist (a 3x3
+// segment may pass its row's end, a 1x1 run the plane's).
+fn store_acc(m: Acc, cb0: u32, q0: u32, n_valid: u32) {
+    for (var j = 0u; j < 8u; j++) {
+        if (j < QN && j < n_valid) {
+            store_mat(cb0, q0 + j, m.a[j]);
+            store_mat(cb0 + 1u, q0 + j, m.b[j]);
+        }
+    }
+}
+
+// Position of invocation g for the 3x3 kernels: (channel group, output row, segment).
+struct RowItem {
+    cb0: u32,
+    oy: u32,
+    seg: u32,
+}
+
+fn row_item(g: u32) -> RowItem {
+    let it = work_item(g);
+    let oy = it.x / p.segs;
+    return RowItem(2u * it.y, oy, it.x - oy * p.segs);
+}
+
 @compute @workgroup_size(64)
 fn conv3x3q(@builtin(global_invocation_id) gid: vec3<u32>) {
-    // Invocations past the last item leave at once. This also puts everything below inside a
-    // per-invocation branch, so no loop or branch of the kernel is "top-level and uniform-only"
-    // (see runtime_count).
+    // Invocations past the last item leave at once (this also keeps every branch below
+    // per-invocation, see runtime_count).
     if (gid.x >= p.n_inv * p.n_cb) {
         return;
     }
-    let it = work_item(gid.x);
-    let inv = it.x;
-    let oy = inv / p.segs;
-    let seg = inv - oy * p.segs;
-    let cb0 = 2u * it.y;
-    var m00 = bias_mat(bias[cb0]);
-    var m01 = m00; var m02 = m00; var m03 = m00;
-    var m10 = bias_mat(bias[cb0 + 1u]);
-    var m11 = m10; var m12 = m10; var m13 = m10;
+    let r = row_item(gid.x);
+    var m = init_acc(r.cb0);
     let wq = i32(p.w >> 2u);
     let quads = (p.h * p.w) >> 2u;
-    let qx0 = i32(seg * 4u) - 1;
-    var wb0 = cb0 * p.c_in * 9u;
-    var wb1 = wb0 + p.c_in * 9u;
+    let qx0 = i32(r.seg * QN) - 1; // the input quad left of the segment
+    var wa = r.cb0 * p.c_in * 9u;
+    var wb = wa + p.c_in * 9u;
     let c_in = runtime_count(p.c_in, gid.x);
     for (var ci = 0u; ci < c_in; ci++) {
-        let plane_base = (p.x_off >> 2u) + ci * quads;
+        let plane = (p.x_off >> 2u) + ci * quads;
         for (var ky = 0u; ky < 3u; ky++) {
-            let iy = i32(oy) + i32(ky) - 1;
+            let iy = i32(r.oy) + i32(ky) - 1;
             let row_ok = iy >= 0 && iy < i32(p.h);
-            let rb = plane_base + u32(clamp(iy, 0, i32(p.h) - 1)) * u32(wq);
-            let q0 = load_quad(rb, row_ok, qx0, wq);
-            let q1 = load_quad(rb, row_ok, qx0 + 1, wq);
-            let q2 = load_quad(rb, row_ok, qx0 + 2, wq);
-            let q3 = load_quad(rb, row_ok, qx0 + 3, wq);
-            let q4 = load_quad(rb, row_ok, qx0 + 4, wq);
-            let q5 = load_quad(rb, row_ok, qx0 + 5, wq);
-            let a0 = wts[wb0]; let a1 = wts[wb0 + 1u]; let a2 = wts[wb0 + 2u];
-            let b0 = wts[wb1]; let b1 = wts[wb1 + 1u]; let b2 = wts[wb1 + 2u];
-            m00 = taps_s1(m00, a0, a1, a2, q0, q1, q2);
-            m01 = taps_s1(m01, a0, a1, a2, q1, q2, q3);
-            m02 = taps_s1(m02, a0, a1, a2, q2, q3, q4);
-            m03 = taps_s1(m03, a0, a1, a2, q3, q4, q5);
-            m10 = taps_s1(m10, b0, b1, b2, q0, q1, q2);
-            m11 = taps_s1(m11, b0, b1, b2, q1, q2, q3);
-            m12 = taps_s1(m12, b0, b1, b2, q2, q3, q4);
-            m13 = taps_s1(m13, b0, b1, b2, q3, q4, q5);
-            wb0 += 3u;
-            wb1 += 3u;
+            let rb = plane + u32(clamp(iy, 0, i32(p.h) - 1)) * u32(wq);
+            var q: array<vec4<f32>, 10>;
+            for (var k = 0u; k < 10u; k++) {
+                if (k < QN + 2u) {
+                    q[k] = load_quad(rb, row_ok, qx0 + i32(k), wq);
+                }
+            }
+            let a0 = wts[wa];
+            let a1 = wts[wa + 1u];
+            let a2 = wts[wa + 2u];
+            let b0 = wts[wb];
+            let b1 = wts[wb + 1u];
+            let b2 = wts[wb + 2u];
+            for (var j = 0u; j < 8u; j++) {
+                if (j < QN) {
+                    m.a[j] = taps_s1(m.a[j], a0, a1, a2, q[j], q[j + 1u], q[j + 2u]);
+                    m.b[j] = taps_s1(m.b[j], b0, b1, b2, q[j], q[j + 1u], q[j + 2u]);
+                }
+            }
+            wa += 3u;
+            wb += 3u;
         }
     }
-    store_row(cb0, oy, seg, m00, m01, m02, m03, m10, m11, m12, m13);
+    let owq = p.ow >> 2u;
+    store_acc(m, r.cb0, r.oy * owq + r.seg * QN, owq - r.seg * QN);
 }
 
 // The three taps of one kernel row for one output quad, stride 2: output pixel 4j+m reads
@@ -180,289 +226,83 @@ fn taps_s2(m: mat4x4<f32>, wl: vec4<f32>, wm: vec4<f32>, wr: vec4<f32>, a: vec4<
 
 @compute @workgroup_size(64)
 fn conv3x3s2q(@builtin(global_invocation_id) gid: vec3<u32>) {
-    // Invocations past the last item leave at once. This also puts everything below inside a
-    // per-invocation branch, so no loop or branch of the kernel is "top-level and uniform-only"
-    // (see runtime_count).
     if (gid.x >= p.n_inv * p.n_cb) {
         return;
     }
-    let it = work_item(gid.x);
-    let inv = it.x;
-    let oy = inv / p.segs;
-    let seg = inv - oy * p.segs;
-    let cb0 = 2u * it.y;
-    var m00 = bias_mat(bias[cb0]);
-    var m01 = m00; var m02 = m00; var m03 = m00;
-    var m10 = bias_mat(bias[cb0 + 1u]);
-    var m11 = m10; var m12 = m10; var m13 = m10;
+    let r = row_item(gid.x);
+    var m = init_acc(r.cb0);
     let wq = i32(p.w >> 2u);
     let quads = (p.h * p.w) >> 2u;
-    let qx0 = i32(seg * 8u) - 1; // 4 output quads read input quads qx0 .. qx0 + 8
-    var wb0 = cb0 * p.c_in * 9u;
-    var wb1 = wb0 + p.c_in * 9u;
+    let qx0 = 2 * i32(r.seg * QN) - 1; // QN output quads read input quads qx0 .. qx0 + 2 QN
+    var wa = r.cb0 * p.c_in * 9u;
+    var wb = wa + p.c_in * 9u;
     let c_in = runtime_count(p.c_in, gid.x);
     for (var ci = 0u; ci < c_in; ci++) {
-        let plane_base = (p.x_off >> 2u) + ci * quads;
+        let plane = (p.x_off >> 2u) + ci * quads;
         for (var ky = 0u; ky < 3u; ky++) {
-            let iy = 2 * i32(oy) + i32(ky) - 1;
+            let iy = 2 * i32(r.oy) + i32(ky) - 1;
             let row_ok = iy >= 0 && iy < i32(p.h);
-            let rb = plane_base + u32(clamp(iy, 0, i32(p.h) - 1)) * u32(wq);
-            let q0 = load_quad(rb, row_ok, qx0, wq);
-            let q1 = load_quad(rb, row_ok, qx0 + 1, wq);
-            let q2 = load_quad(rb, row_ok, qx0 + 2, wq);
-            let q3 = load_quad(rb, row_ok, qx0 + 3, wq);
-            let q4 = load_quad(rb, row_ok, qx0 + 4, wq);
-            let q5 = load_quad(rb, row_ok, qx0 + 5, wq);
-            let q6 = load_quad(rb, row_ok, qx0 + 6, wq);
-            let q7 = load_quad(rb, row_ok, qx0 + 7, wq);
-            let q8 = load_quad(rb, row_ok, qx0 + 8, wq);
-            let a0 = wts[wb0]; let a1 = wts[wb0 + 1u]; let a2 = wts[wb0 + 2u];
-            let b0 = wts[wb1]; let b1 = wts[wb1 + 1u]; let b2 = wts[wb1 + 2u];
-            m00 = taps_s2(m00, a0, a1, a2, q0, q1, q2);
-            m01 = taps_s2(m01, a0, a1, a2, q2, q3, q4);
-            m02 = taps_s2(m02, a0, a1, a2, q4, q5, q6);
-            m03 = taps_s2(m03, a0, a1, a2, q6, q7, q8);
-            m10 = taps_s2(m10, b0, b1, b2, q0, q1, q2);
-            m11 = taps_s2(m11, b0, b1, b2, q2, q3, q4);
-            m12 = taps_s2(m12, b0, b1, b2, q4, q5, q6);
-            m13 = taps_s2(m13, b0, b1, b2, q6, q7, q8);
-            wb0 += 3u;
-            wb1 += 3u;
+            let rb = plane + u32(clamp(iy, 0, i32(p.h) - 1)) * u32(wq);
+            var q: array<vec4<f32>, 17>;
+            for (var k = 0u; k < 17u; k++) {
+                if (k < 2u * QN + 1u) {
+                    q[k] = load_quad(rb, row_ok, qx0 + i32(k), wq);
+                }
+            }
+            let a0 = wts[wa];
+            let a1 = wts[wa + 1u];
+            let a2 = wts[wa + 2u];
+            let b0 = wts[wb];
+            let b1 = wts[wb + 1u];
+            let b2 = wts[wb + 2u];
+            for (var j = 0u; j < 8u; j++) {
+                if (j < QN) {
+                    m.a[j] = taps_s2(m.a[j], a0, a1, a2, q[2u * j], q[2u * j + 1u], q[2u * j + 2u]);
+                    m.b[j] = taps_s2(m.b[j], b0, b1, b2, q[2u * j], q[2u * j + 1u], q[2u * j + 2u]);
+                }
+            }
+            wa += 3u;
+            wb += 3u;
         }
     }
-    store_row(cb0, oy, seg, m00, m01, m02, m03, m10, m11, m12, m13);
-}
-
-// The 4 quads x 8 channels of one invocation of the 3x3 kernels: row oy, quads 4 seg .. 4 seg + 3
-// (those past the row end are not stored).
-fn store_row(cb0: u32, oy: u32, seg: u32, m00: mat4x4<f32>, m01: mat4x4<f32>, m02: mat4x4<f32>, m03: mat4x4<f32>,
-             m10: mat4x4<f32>, m11: mat4x4<f32>, m12: mat4x4<f32>, m13: mat4x4<f32>) {
     let owq = p.ow >> 2u;
-    let qx = seg * 4u;
-    let qo = oy * owq + qx;
-    store_mat(cb0, qo, m00);
-    store_mat(cb0 + 1u, qo, m10);
-    if (qx + 1u < owq) {
-        store_mat(cb0, qo + 1u, m01);
-        store_mat(cb0 + 1u, qo + 1u, m11);
-    }
-    if (qx + 2u < owq) {
-        store_mat(cb0, qo + 2u, m02);
-        store_mat(cb0 + 1u, qo + 2u, m12);
-    }
-    if (qx + 3u < owq) {
-        store_mat(cb0, qo + 3u, m03);
-        store_mat(cb0 + 1u, qo + 3u, m13);
-    }
+    store_acc(m, r.cb0, r.oy * owq + r.seg * QN, owq - r.seg * QN);
 }
 
-// 1x1: the plane is a flat run of quads; one invocation = quads 8i .. 8i + 7 x 8 channels
-// (16 mat4x4 accumulators: per input channel 8 + 2 loads feed 256 MACs; 4 quads per
-// invocation measured 1.2-1.5x slower).
+// 1x1: the plane is a flat run of quads; invocation = quads QN i .. QN i + QN - 1 x 8 channels
+// (per input channel QN + 2 loads feed 32 QN MACs).
 @compute @workgroup_size(64)
 fn conv1x1q(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let quads = (p.h * p.w) >> 2u;
-    // Invocations past the last item leave at once. This also puts everything below inside a
-    // per-invocation branch, so no loop or branch of the kernel is "top-level and uniform-only"
-    // (see runtime_count).
     if (gid.x >= p.n_inv * p.n_cb) {
         return;
     }
     let it = work_item(gid.x);
-    let inv = it.x;
-    let q0 = inv * 8u;
     let cb0 = 2u * it.y;
-    var m00 = bias_mat(bias[cb0]);
-    var m10 = bias_mat(bias[cb0 + 1u]);
-    var m01 = m00; var m02 = m00; var m03 = m00; var m04 = m00; var m05 = m00; var m06 = m00; var m07 = m00;
-    var m11 = m10; var m12 = m10; var m13 = m10; var m14 = m10; var m15 = m10; var m16 = m10; var m17 = m10;
+    let quads = (p.h * p.w) >> 2u;
+    let q0 = it.x * QN;
+    var m = init_acc(cb0);
     // quads past the end of the plane read the last quad and are not stored
-    var x0 = (p.x_off >> 2u) + min(q0 + 0u, quads - 1u);
-    var x1 = (p.x_off >> 2u) + min(q0 + 1u, quads - 1u);
-    var x2 = (p.x_off >> 2u) + min(q0 + 2u, quads - 1u);
-    var x3 = (p.x_off >> 2u) + min(q0 + 3u, quads - 1u);
-    var x4 = (p.x_off >> 2u) + min(q0 + 4u, quads - 1u);
-    var x5 = (p.x_off >> 2u) + min(q0 + 5u, quads - 1u);
-    var x6 = (p.x_off >> 2u) + min(q0 + 6u, quads - 1u);
-    var x7 = (p.x_off >> 2u) + min(q0 + 7u, quads - 1u);
+    var xi: array<u32, 8>;
+    for (var j = 0u; j < 8u; j++) {
+        if (j < QN) {
+            xi[j] = (p.x_off >> 2u) + min(q0 + j, quads - 1u);
+        }
+    }
     var wa = cb0 * p.c_in;
     var wb = wa + p.c_in;
     let c_in = runtime_count(p.c_in, gid.x);
     for (var ci = 0u; ci < c_in; ci++) {
-        let v0 = x[x0]; let v1 = x[x1]; let v2 = x[x2]; let v3 = x[x3]; let v4 = x[x4]; let v5 = x[x5]; let v6 = x[x6]; let v7 = x[x7];
         let a = wts[wa];
         let b = wts[wb];
-        m00 = mac(m00, a, v0); m01 = mac(m01, a, v1); m02 = mac(m02, a, v2); m03 = mac(m03, a, v3);
-        m04 = mac(m04, a, v4); m05 = mac(m05, a, v5); m06 = mac(m06, a, v6); m07 = mac(m07, a, v7);
-        m10 = mac(m10, b, v0); m11 = mac(m11, b, v1); m12 = mac(m12, b, v2); m13 = mac(m13, b, v3);
-        m14 = mac(m14, b, v4); m15 = mac(m15, b, v5); m16 = mac(m16, b, v6); m17 = mac(m17, b, v7);
-        x0 += quads; x1 += quads; x2 += quads; x3 += quads; x4 += quads; x5 += quads; x6 += quads; x7 += quads;
+        for (var j = 0u; j < 8u; j++) {
+            if (j < QN) {
+                let v = x[xi[j] + ci * quads];
+                m.a[j] = mac(m.a[j], a, v);
+                m.b[j] = mac(m.b[j], b, v);
+            }
+        }
         wa += 1u;
         wb += 1u;
     }
-    if (q0 + 0u < quads) { store_mat(cb0, q0 + 0u, m00); store_mat(cb0 + 1u, q0 + 0u, m10); }
-    if (q0 + 1u < quads) { store_mat(cb0, q0 + 1u, m01); store_mat(cb0 + 1u, q0 + 1u, m11); }
-    if (q0 + 2u < quads) { store_mat(cb0, q0 + 2u, m02); store_mat(cb0 + 1u, q0 + 2u, m12); }
-    if (q0 + 3u < quads) { store_mat(cb0, q0 + 3u, m03); store_mat(cb0 + 1u, q0 + 3u, m13); }
-    if (q0 + 4u < quads) { store_mat(cb0, q0 + 4u, m04); store_mat(cb0 + 1u, q0 + 4u, m14); }
-    if (q0 + 5u < quads) { store_mat(cb0, q0 + 5u, m05); store_mat(cb0 + 1u, q0 + 5u, m15); }
-    if (q0 + 6u < quads) { store_mat(cb0, q0 + 6u, m06); store_mat(cb0 + 1u, q0 + 6u, m16); }
-    if (q0 + 7u < quads) { store_mat(cb0, q0 + 7u, m07); store_mat(cb0 + 1u, q0 + 7u, m17); }
+    store_acc(m, cb0, q0, quads - q0);
 }
-
-@compute @workgroup_size(64)
-fn conv3x3q8(@builtin(global_invocation_id) gid: vec3<u32>) {
-    // Invocations past the last item leave at once. This also puts everything below inside a
-    // per-invocation branch, so no loop or branch of the kernel is "top-level and uniform-only"
-    // (see runtime_count).
-    if (gid.x >= p.n_inv * p.n_cb) {
-        return;
-    }
-    let it = work_item(gid.x);
-    let inv = it.x;
-    let oy = inv / p.segs;
-    let seg = inv - oy * p.segs;
-    let cb0 = 2u * it.y;
-    var m00 = bias_mat(bias[cb0]);
-    var m10 = bias_mat(bias[cb0 + 1u]);
-    var m01 = m00; var m02 = m00; var m03 = m00; var m04 = m00; var m05 = m00; var m06 = m00; var m07 = m00;
-    var m11 = m10; var m12 = m10; var m13 = m10; var m14 = m10; var m15 = m10; var m16 = m10; var m17 = m10;
-    let wq = i32(p.w >> 2u);
-    let quads = (p.h * p.w) >> 2u;
-    let qx0 = i32(seg * 8u) - 1;
-    var wb0 = cb0 * p.c_in * 9u;
-    var wb1 = wb0 + p.c_in * 9u;
-    let c_in = runtime_count(p.c_in, gid.x);
-    for (var ci = 0u; ci < c_in; ci++) {
-        let plane_base = (p.x_off >> 2u) + ci * quads;
-        for (var ky = 0u; ky < 3u; ky++) {
-            let iy = i32(oy) + i32(ky) - 1;
-            let row_ok = iy >= 0 && iy < i32(p.h);
-            let rb = plane_base + u32(clamp(iy, 0, i32(p.h) - 1)) * u32(wq);
-            let q0 = load_quad(rb, row_ok, qx0, wq);
-            let q1 = load_quad(rb, row_ok, qx0 + 1, wq);
-            let q2 = load_quad(rb, row_ok, qx0 + 2, wq);
-            let q3 = load_quad(rb, row_ok, qx0 + 3, wq);
-            let q4 = load_quad(rb, row_ok, qx0 + 4, wq);
-            let q5 = load_quad(rb, row_ok, qx0 + 5, wq);
-            let q6 = load_quad(rb, row_ok, qx0 + 6, wq);
-            let q7 = load_quad(rb, row_ok, qx0 + 7, wq);
-            let q8 = load_quad(rb, row_ok, qx0 + 8, wq);
-            let q9 = load_quad(rb, row_ok, qx0 + 9, wq);
-            let a0 = wts[wb0]; let a1 = wts[wb0 + 1u]; let a2 = wts[wb0 + 2u];
-            let b0 = wts[wb1]; let b1 = wts[wb1 + 1u]; let b2 = wts[wb1 + 2u];
-            m00 = taps_s1(m00, a0, a1, a2, q0, q1, q2);
-            m01 = taps_s1(m01, a0, a1, a2, q1, q2, q3);
-            m02 = taps_s1(m02, a0, a1, a2, q2, q3, q4);
-            m03 = taps_s1(m03, a0, a1, a2, q3, q4, q5);
-            m04 = taps_s1(m04, a0, a1, a2, q4, q5, q6);
-            m05 = taps_s1(m05, a0, a1, a2, q5, q6, q7);
-            m06 = taps_s1(m06, a0, a1, a2, q6, q7, q8);
-            m07 = taps_s1(m07, a0, a1, a2, q7, q8, q9);
-            m10 = taps_s1(m10, b0, b1, b2, q0, q1, q2);
-            m11 = taps_s1(m11, b0, b1, b2, q1, q2, q3);
-            m12 = taps_s1(m12, b0, b1, b2, q2, q3, q4);
-            m13 = taps_s1(m13, b0, b1, b2, q3, q4, q5);
-            m14 = taps_s1(m14, b0, b1, b2, q4, q5, q6);
-            m15 = taps_s1(m15, b0, b1, b2, q5, q6, q7);
-            m16 = taps_s1(m16, b0, b1, b2, q6, q7, q8);
-            m17 = taps_s1(m17, b0, b1, b2, q7, q8, q9);
-            wb0 += 3u;
-            wb1 += 3u;
-        }
-    }
-    store_row8(cb0, oy, seg, m00, m01, m02, m03, m04, m05, m06, m07, m10, m11, m12, m13, m14, m15, m16, m17);
-}
-
-// conv3x3s2q for wide rows: 8 output quads per invocation (input quads qx0 .. qx0 + 16).
-@compute @workgroup_size(64)
-fn conv3x3s2q8(@builtin(global_invocation_id) gid: vec3<u32>) {
-    // Invocations past the last item leave at once. This also puts everything below inside a
-    // per-invocation branch, so no loop or branch of the kernel is "top-level and uniform-only"
-    // (see runtime_count).
-    if (gid.x >= p.n_inv * p.n_cb) {
-        return;
-    }
-    let it = work_item(gid.x);
-    let inv = it.x;
-    let oy = inv / p.segs;
-    let seg = inv - oy * p.segs;
-    let cb0 = 2u * it.y;
-    var m00 = bias_mat(bias[cb0]);
-    var m10 = bias_mat(bias[cb0 + 1u]);
-    var m01 = m00; var m02 = m00; var m03 = m00; var m04 = m00; var m05 = m00; var m06 = m00; var m07 = m00;
-    var m11 = m10; var m12 = m10; var m13 = m10; var m14 = m10; var m15 = m10; var m16 = m10; var m17 = m10;
-    let wq = i32(p.w >> 2u);
-    let quads = (p.h * p.w) >> 2u;
-    let qx0 = i32(seg * 16u) - 1;
-    var wb0 = cb0 * p.c_in * 9u;
-    var wb1 = wb0 + p.c_in * 9u;
-    let c_in = runtime_count(p.c_in, gid.x);
-    for (var ci = 0u; ci < c_in; ci++) {
-        let plane_base = (p.x_off >> 2u) + ci * quads;
-        for (var ky = 0u; ky < 3u; ky++) {
-            let iy = 2 * i32(oy) + i32(ky) - 1;
-            let row_ok = iy >= 0 && iy < i32(p.h);
-            let rb = plane_base + u32(clamp(iy, 0, i32(p.h) - 1)) * u32(wq);
-            let q0 = load_quad(rb, row_ok, qx0, wq);
-            let q1 = load_quad(rb, row_ok, qx0 + 1, wq);
-            let q2 = load_quad(rb, row_ok, qx0 + 2, wq);
-            let q3 = load_quad(rb, row_ok, qx0 + 3, wq);
-            let q4 = load_quad(rb, row_ok, qx0 + 4, wq);
-            let q5 = load_quad(rb, row_ok, qx0 + 5, wq);
-            let q6 = load_quad(rb, row_ok, qx0 + 6, wq);
-            let q7 = load_quad(rb, row_ok, qx0 + 7, wq);
-            let q8 = load_quad(rb, row_ok, qx0 + 8, wq);
-            let q9 = load_quad(rb, row_ok, qx0 + 9, wq);
-            let q10 = load_quad(rb, row_ok, qx0 + 10, wq);
-            let q11 = load_quad(rb, row_ok, qx0 + 11, wq);
-            let q12 = load_quad(rb, row_ok, qx0 + 12, wq);
-            let q13 = load_quad(rb, row_ok, qx0 + 13, wq);
-            let q14 = load_quad(rb, row_ok, qx0 + 14, wq);
-            let q15 = load_quad(rb, row_ok, qx0 + 15, wq);
-            let q16 = load_quad(rb, row_ok, qx0 + 16, wq);
-            let a0 = wts[wb0]; let a1 = wts[wb0 + 1u]; let a2 = wts[wb0 + 2u];
-            let b0 = wts[wb1]; let b1 = wts[wb1 + 1u]; let b2 = wts[wb1 + 2u];
-            m00 = taps_s2(m00, a0, a1, a2, q0, q1, q2);
-            m01 = taps_s2(m01, a0, a1, a2, q2, q3, q4);
-            m02 = taps_s2(m02, a0, a1, a2, q4, q5, q6);
-            m03 = taps_s2(m03, a0, a1, a2, q6, q7, q8);
-            m04 = taps_s2(m04, a0, a1, a2, q8, q9, q10);
-            m05 = taps_s2(m05, a0, a1, a2, q10, q11, q12);
-            m06 = taps_s2(m06, a0, a1, a2, q12, q13, q14);
-            m07 = taps_s2(m07, a0, a1, a2, q14, q15, q16);
-            m10 = taps_s2(m10, b0, b1, b2, q0, q1, q2);
-            m11 = taps_s2(m11, b0, b1, b2, q2, q3, q4);
-            m12 = taps_s2(m12, b0, b1, b2, q4, q5, q6);
-            m13 = taps_s2(m13, b0, b1, b2, q6, q7, q8);
-            m14 = taps_s2(m14, b0, b1, b2, q8, q9, q10);
-            m15 = taps_s2(m15, b0, b1, b2, q10, q11, q12);
-            m16 = taps_s2(m16, b0, b1, b2, q12, q13, q14);
-            m17 = taps_s2(m17, b0, b1, b2, q14, q15, q16);
-            wb0 += 3u;
-            wb1 += 3u;
-        }
-    }
-    store_row8(cb0, oy, seg, m00, m01, m02, m03, m04, m05, m06, m07, m10, m11, m12, m13, m14, m15, m16, m17);
-}
-
-// The 8 quads x 8 channels of one invocation of the wide 3x3 kernels: row oy, quads
-// 8 seg .. 8 seg + 7 (those past the row end are not stored).
-fn store_row8(cb0: u32, oy: u32, seg: u32,
-              m00: mat4x4<f32>, m01: mat4x4<f32>, m02: mat4x4<f32>, m03: mat4x4<f32>,
-              m04: mat4x4<f32>, m05: mat4x4<f32>, m06: mat4x4<f32>, m07: mat4x4<f32>,
-              m10: mat4x4<f32>, m11: mat4x4<f32>, m12: mat4x4<f32>, m13: mat4x4<f32>,
-              m14: mat4x4<f32>, m15: mat4x4<f32>, m16: mat4x4<f32>, m17: mat4x4<f32>) {
-    let owq = p.ow >> 2u;
-    let qx = seg * 8u;
-    let qo = oy * owq + qx;
-    if (qx + 0u < owq) { store_mat(cb0, qo + 0u, m00); store_mat(cb0 + 1u, qo + 0u, m10); }
-    if (qx + 1u < owq) { store_mat(cb0, qo + 1u, m01); store_mat(cb0 + 1u, qo + 1u, m11); }
-    if (qx + 2u < owq) { store_mat(cb0, qo + 2u, m02); store_mat(cb0 + 1u, qo + 2u, m12); }
-    if (qx + 3u < owq) { store_mat(cb0, qo + 3u, m03); store_mat(cb0 + 1u, qo + 3u, m13); }
-    if (qx + 4u < owq) { store_mat(cb0, qo + 4u, m04); store_mat(cb0 + 1u, qo + 4u, m14); }
-    if (qx + 5u < owq) { store_mat(cb0, qo + 5u, m05); store_mat(cb0 + 1u, qo + 5u, m15); }
-    if (qx + 6u < owq) { store_mat(cb0, qo + 6u, m06); store_mat(cb0 + 1u, qo + 6u, m16); }
-    if (qx + 7u < owq) { store_mat(cb0, qo + 7u, m07); store_mat(cb0 + 1u, qo + 7u, m17); }
-}
-

@@ -194,11 +194,38 @@ fn row_quad_kernels_on_widths_of_multiples_of_4() {
     conv_case(&g, 127, 64, 4, 3, 4, cp(1, 1, 0, 1, 1, Act::None), false); // the rubber class conv: 4 channels
     conv_case(&g, 128, 7, 33, 2, 2, cp(1, 1, 0, 1, 1, Act::Silu), true); // one quad in all
     conv_case(&g, 129, 8, 8, 36, 36, cp(3, 1, 1, 1, 1, Act::Silu), true); // several workgroups
-    // the 8-quad kernels: rows of 12 quads and more, partial last segments
+    // 8 or 5 quads per invocation (rows of 12 quads and more, of 5 and 10), partial last segments
     conv_case(&g, 130, 6, 9, 5, 52, cp(3, 1, 1, 1, 1, Act::Silu), true); // 13 quads: 1 + 5/8 segments
     conv_case(&g, 131, 5, 16, 9, 96, cp(3, 2, 1, 1, 1, Act::Silu), true); // 96 -> 48 wide: 12 quads
     conv_case(&g, 132, 3, 12, 7, 120, cp(3, 2, 1, 1, 1, Act::None), false); // 120 -> 60 wide: 15 quads
     conv_case(&g, 133, 16, 8, 3, 64, cp(3, 1, 1, 1, 1, Act::Silu), false); // exactly 2 segments
+    conv_case(&g, 134, 7, 10, 6, 20, cp(3, 1, 1, 1, 1, Act::Silu), true); // 5 quads: one 5-quad segment
+    conv_case(&g, 135, 5, 9, 5, 36, cp(3, 1, 1, 1, 1, Act::Silu), true); // 9 quads: 5 + 4 of 5
+    conv_case(&g, 136, 4, 12, 6, 72, cp(3, 2, 1, 1, 1, Act::Silu), false); // 72 -> 36: 5 + 4 of 5
+}
+
+#[test]
+fn row_quad_kernels_pick_the_segment_length_by_row_width() {
+    // QN (output quads per invocation) splits rows with the fewest loads: 5 for the P5/P4 rows
+    // at 640 (5 and 10 quads), 8 for long rows, 4 for 3-quad rows; 8 for every 1x1.
+    let g = gpu();
+    for (w, stride, k, want) in [
+        (20u32, 1u32, 3u32, "conv3x3q5"),
+        (40, 1, 3, "conv3x3q5"),
+        (80, 1, 3, "conv3x3q8"),
+        (12, 1, 3, "conv3x3q4"),
+        (40, 2, 3, "conv3x3s2q5"),
+        (320, 2, 3, "conv3x3s2q8"),
+        (20, 1, 1, "conv1x1q8"),
+    ] {
+        let p = cp(k, stride, k / 2, 1, 1, Act::Silu);
+        let cw = ops::upload_conv(&g, "m", &vec![0.0; 8 * 4 * (k * k) as usize], &[0.0; 8], 8, 4, p).unwrap();
+        let x = Tensor::new(g.storage("x", (4 * 4 * w * 4) as u64), 0, [4, 4, w]);
+        let (oh, ow) = p.out_size(4, w).unwrap();
+        let y = Tensor::new(g.storage("y", (8 * oh * ow * 4) as u64), 0, [8, oh, ow]);
+        let ds = ops::conv2d(&g, "m", &x, &cw, None, &y).unwrap();
+        assert!(ds[0].label.ends_with(want), "width {w} stride {stride} k {k}: {} should end with {want}", ds[0].label);
+    }
 }
 
 #[test]

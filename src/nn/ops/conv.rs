@@ -162,25 +162,33 @@ pub enum ConvPath {
 
 /// The kernel [`ConvPath::Auto`] picks for these parameters and an `h`x`w` input whose view
 /// offsets are multiples of 4 (channel slices of a plane of a multiple of 4 pixels always are):
-/// the row-quad kernels of conv_quad.wgsl `"conv1x1q"`, `"conv3x3q"` / `"conv3x3q8"` and
-/// `"conv3x3s2q"` / `"conv3x3s2q8"` (4 or 8 output quads per invocation), the tiled
-/// `"conv1x1"` / `"conv3x3"` for other widths, `"dwconv"` (depthwise: groups == c_in ==
+/// the row-quad kernels of conv_quad.wgsl `"conv1x1q"`, `"conv3x3q"` and `"conv3x3s2q"`, the
+/// tiled `"conv1x1"` / `"conv3x3"` for other widths, `"dwconv"` (depthwise: groups == c_in ==
 /// c_out) or `"general"`.
 pub fn conv_kernel_for(p: &ConvParams, c_in: u32, c_out: u32, h: u32, w: u32) -> &'static str {
-    let tiled = tiled_kernel_for(p, c_in, c_out);
-    let ow = match p.out_size(h, w) {
-        Some((_, ow)) if w % 4 == 0 && ow % 4 == 0 => ow,
-        _ => 0,
-    };
-    // 8 output quads per invocation where a row holds at least 12: measured 1.2-1.3x the
-    // 4-quad kernels on rows of 20-80 quads; on shorter rows the partly empty last segment
-    // eats the gain.
-    let wide = ow / 4 >= 12;
-    match tiled {
+    let quad_rows = w % 4 == 0 && p.out_size(h, w).is_some_and(|(_, ow)| ow % 4 == 0);
+    match tiled_kernel_for(p, c_in, c_out) {
         "conv1x1" if (h * w) % 4 == 0 => "conv1x1q",
-        "conv3x3" if ow > 0 && p.pad == 1 && p.stride == 1 => if wide { "conv3x3q8" } else { "conv3x3q" },
-        "conv3x3" if ow > 0 && p.pad == 1 && p.stride == 2 && h % 2 == 0 => if wide { "conv3x3s2q8" } else { "conv3x3s2q" },
+        "conv3x3" if quad_rows && p.pad == 1 && p.stride == 1 => "conv3x3q",
+        "conv3x3" if quad_rows && p.pad == 1 && p.stride == 2 && h % 2 == 0 => "conv3x3s2q",
         k => k,
+    }
+}
+
+/// Output quads per invocation (`QN` of conv_quad.wgsl) for a row-quad kernel over output rows
+/// of `row_quads` quads: the count out of 4, 5 and 8 that loads the least per row, counting
+/// the input quads a segment reads (QN + 2 at stride 1, 2 QN + 1 at stride 2) plus its 6
+/// weight vec4 per kernel row, times the segments (the last may be partly past the row end).
+/// Rows of 5 and 10 quads (the P5 and P4 maps at 640) get 5, rows of 12 and more 8. The 1x1
+/// kernel runs over the whole plane and takes 8.
+fn quads_per_invocation(kernel: &str, row_quads: u32) -> u32 {
+    let cost = |n: u32| {
+        let reads = if kernel == "conv3x3s2q" { 2 * n + 1 } else { n + 2 };
+        row_quads.div_ceil(n) * (reads + 6)
+    };
+    match kernel {
+        "conv1x1q" => 8,
+        _ => [8, 5, 4].into_iter().min_by_key(|&n| cost(n)).unwrap_or(8),
     }
 }
 
@@ -241,11 +249,10 @@ pub fn conv2d_path(
         ConvPath::Auto | ConvPath::Tiled => tiled_kernel_for(&p, w.c_in, w.c_out),
         ConvPath::General => "general",
     };
-    if kernel.ends_with('q') || kernel.ends_with("q8") {
-        // output quads per invocation: 8 for the 1x1 and the wide 3x3 kernels, 4 otherwise
-        let per = if kernel == "conv1x1q" || kernel.ends_with("q8") { 8 } else { 4 };
-        let segs = if kernel == "conv1x1q" { 1 } else { (ow / 4).div_ceil(per) };
-        let n_inv = if kernel == "conv1x1q" { (oh * ow / 4).div_ceil(per) } else { segs * oh };
+    if kernel.ends_with('q') {
+        let qn = quads_per_invocation(kernel, ow / 4);
+        let segs = if kernel == "conv1x1q" { 1 } else { (ow / 4).div_ceil(qn) };
+        let n_inv = if kernel == "conv1x1q" { (oh * ow / 4).div_ceil(qn) } else { segs * oh };
         let u = QuadUniform {
             c_in: w.c_in,
             h: x.h(),
@@ -265,10 +272,10 @@ pub fn conv2d_path(
         };
         let d = make_dispatch_full(
             gpu,
-            format!("{label} {kernel}"),
+            format!("{label} {kernel}{qn}"),
             "conv_quad",
             kernel,
-            &[("ACT", p.act.code() as f64), ("HAS_RES", residual.is_some() as u32 as f64)],
+            &[("ACT", p.act.code() as f64), ("HAS_RES", residual.is_some() as u32 as f64), ("QN", qn as f64)],
             &u,
             &[(1, &w.wts), (2, &w.bias), (3, &x.buffer), (4, res_buf), (5, &y.buffer)],
             [(n_inv * w.c_out.div_ceil(QUAD_CHANNELS)).div_ceil(64), 1, 1],
