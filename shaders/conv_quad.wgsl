@@ -9,14 +9,16 @@
 // nearly independent of the load's width: a vec4 load costs about half of four scalar loads
 // (`cargo run --release --example lavapipe_probe`: 0.50 vs 1.06 ns per float). So:
 //   - activations are read as vec4 "quads" = 4 consecutive pixels of one row;
-//   - one invocation computes QN quads (4 QN pixels) of one output row for 8 output channels;
+//   - one invocation computes QN quads (4 QN pixels) of one output row for 4 CB output
+//     channels (CB = 2 or 4 blocks of 4);
 //   - a 3x3 stride-1 row of taps over QN quads needs QN + 2 input quads (3 (QN + 2) loads per
 //     input channel instead of 9 x 4 QN scalar loads), the shifted taps are register shuffles
 //     (free: lavapipe keeps each vec4 component in its own SIMD register);
 //   - every weight vec4 (4 output channels of one tap) feeds 4 QN pixels, every input quad
-//     feeds 8 output channels.
-// The accumulators are 2 QN mat4x4 (column k = output channel k of a block of 4, one quad):
-// 256 floats at QN = 8. QN (4, 5 or 8) is a pipeline constant the Rust side picks per layer
+//     feeds 4 CB output channels.
+// The accumulators are CB x QN mat4x4 (column k = output channel k of a block of 4, one
+// quad): 512 floats at QN = 8, CB = 4, most of them spilled to the stack, which on this
+// driver still costs far less than the loads they save. QN (4, 5 or 8) is a pipeline constant the Rust side picks per layer
 // so that the row splits into segments with little waste (20 = 4 x 5 quads, 40 = 5 x 8, ...).
 //
 // Loops over QN. The arrays only become registers when lavapipe unrolls the loops that index
@@ -27,11 +29,10 @@
 // Measured: 15-29 GFLOP/s on the 3x3 layers of yolov8n-seg/rubber, 2-3x conv_tiled.wgsl.
 //
 // Weights use conv.wgsl's packing: `[cob4][c_in][kh*kw]` vec4 over 4 output channels, padded
-// at upload to an even number of blocks, so blocks 2 cb and 2 cb + 1 of every 8-channel
-// group cb always exist.
+// at upload to a multiple of 4 blocks, so all CB blocks of every channel group exist.
 //
-// Work items: invocation g computes item `inv` = g mod n_inv of the plane for the 8-channel
-// group cb = g / n_inv, so the groups of one conv share workgroups. With one workgroup row per
+// Work items: invocation g computes item `inv` = g mod n_inv of the plane for the channel
+// group cb = g / n_inv (4 CB channels), so the groups of one conv share workgroups. With one workgroup row per
 // channel group (as conv_tiled.wgsl) a 20x20 P5 map filled 13 of 64 lanes of its workgroups;
 // flattening made those layers 2-4x faster.
 //#include "include/activations"
@@ -58,8 +59,10 @@ struct Params {
 // compiler drop the unused activations.
 override ACT: u32 = 1u;
 override HAS_RES: bool = false;
-// Output quads per invocation, 1 ..= 8 (the accumulator arrays hold 8).
+// Output quads per invocation, 1 ..= 8 (the accumulator arrays hold 8), and blocks of 4
+// output channels per invocation, 2 or 4 (the upload pads the blocks to a multiple of 4).
 override QN: u32 = 8u;
+override CB: u32 = 2u;
 
 // The input-channel count as a runtime value. Lavapipe specialises a compute shader on the
 // uniform values that decide its top-level loop trip counts and branches (NIR uniform
@@ -72,7 +75,7 @@ fn runtime_count(n: u32, g: u32) -> u32 {
     return select(n, 0u, g == 0xffffffffu);
 }
 
-// (item, 8-channel group) of invocation g.
+// (item, channel group) of invocation g.
 fn work_item(g: u32) -> vec2<u32> {
     let cb = g / p.n_inv;
     return vec2<u32>(g - cb * p.n_inv, cb);
@@ -124,20 +127,29 @@ fn store_mat(cb: u32, q: u32, m: mat4x4<f32>) {
 }
 
 
-// The accumulators of one invocation: output channel blocks a (2 cb) and b (2 cb + 1).
+// The accumulators of one invocation: output channel blocks cb0 (a), cb0 + 1 (b) and, when
+// CB is 4, cb0 + 2 (c) and cb0 + 3 (d); QN quads each.
 struct Acc {
     a: array<mat4x4<f32>, 8>,
     b: array<mat4x4<f32>, 8>,
+    c: array<mat4x4<f32>, 8>,
+    d: array<mat4x4<f32>, 8>,
 }
 
 fn init_acc(cb0: u32) -> Acc {
     var m: Acc;
     let ba = bias_mat(bias[cb0]);
     let bb = bias_mat(bias[cb0 + 1u]);
+    let bc = bias_mat(bias[cb0 + min(2u, CB - 1u)]);
+    let bd = bias_mat(bias[cb0 + CB - 1u]);
     for (var j = 0u; j < 8u; j++) {
         if (j < QN) {
             m.a[j] = ba;
             m.b[j] = bb;
+            if (CB > 2u) {
+                m.c[j] = bc;
+                m.d[j] = bd;
+            }
         }
     }
     return m;
@@ -150,6 +162,10 @@ fn store_acc(m: Acc, cb0: u32, q0: u32, n_valid: u32) {
         if (j < QN && j < n_valid) {
             store_mat(cb0, q0 + j, m.a[j]);
             store_mat(cb0 + 1u, q0 + j, m.b[j]);
+            if (CB > 2u) {
+                store_mat(cb0 + 2u, q0 + j, m.c[j]);
+                store_mat(cb0 + 3u, q0 + j, m.d[j]);
+            }
         }
     }
 }
@@ -164,7 +180,7 @@ struct RowItem {
 fn row_item(g: u32) -> RowItem {
     let it = work_item(g);
     let oy = it.x / p.segs;
-    return RowItem(2u * it.y, oy, it.x - oy * p.segs);
+    return RowItem(CB * it.y, oy, it.x - oy * p.segs);
 }
 
 @compute @workgroup_size(64)
@@ -200,10 +216,23 @@ fn conv3x3q(@builtin(global_invocation_id) gid: vec3<u32>) {
             let b0 = wts[wb];
             let b1 = wts[wb + 1u];
             let b2 = wts[wb + 2u];
+            // blocks c and d (CB = 4): their weights follow b's by 1 and 2 blocks
+            let wc = wb + select(0u, p.c_in * 9u, CB > 2u);
+            let wd = wc + select(0u, p.c_in * 9u, CB > 2u);
+            let c0 = wts[wc];
+            let c1 = wts[wc + 1u];
+            let c2 = wts[wc + 2u];
+            let d0 = wts[wd];
+            let d1 = wts[wd + 1u];
+            let d2 = wts[wd + 2u];
             for (var j = 0u; j < 8u; j++) {
                 if (j < QN) {
                     m.a[j] = taps_s1(m.a[j], a0, a1, a2, q[j], q[j + 1u], q[j + 2u]);
                     m.b[j] = taps_s1(m.b[j], b0, b1, b2, q[j], q[j + 1u], q[j + 2u]);
+                    if (CB > 2u) {
+                        m.c[j] = taps_s1(m.c[j], c0, c1, c2, q[j], q[j + 1u], q[j + 2u]);
+                        m.d[j] = taps_s1(m.d[j], d0, d1, d2, q[j], q[j + 1u], q[j + 2u]);
+                    }
                 }
             }
             wa += 3u;
@@ -255,10 +284,23 @@ fn conv3x3s2q(@builtin(global_invocation_id) gid: vec3<u32>) {
             let b0 = wts[wb];
             let b1 = wts[wb + 1u];
             let b2 = wts[wb + 2u];
+            // blocks c and d (CB = 4): their weights follow b's by 1 and 2 blocks
+            let wc = wb + select(0u, p.c_in * 9u, CB > 2u);
+            let wd = wc + select(0u, p.c_in * 9u, CB > 2u);
+            let c0 = wts[wc];
+            let c1 = wts[wc + 1u];
+            let c2 = wts[wc + 2u];
+            let d0 = wts[wd];
+            let d1 = wts[wd + 1u];
+            let d2 = wts[wd + 2u];
             for (var j = 0u; j < 8u; j++) {
                 if (j < QN) {
                     m.a[j] = taps_s2(m.a[j], a0, a1, a2, q[2u * j], q[2u * j + 1u], q[2u * j + 2u]);
                     m.b[j] = taps_s2(m.b[j], b0, b1, b2, q[2u * j], q[2u * j + 1u], q[2u * j + 2u]);
+                    if (CB > 2u) {
+                        m.c[j] = taps_s2(m.c[j], c0, c1, c2, q[2u * j], q[2u * j + 1u], q[2u * j + 2u]);
+                        m.d[j] = taps_s2(m.d[j], d0, d1, d2, q[2u * j], q[2u * j + 1u], q[2u * j + 2u]);
+                    }
                 }
             }
             wa += 3u;
@@ -277,7 +319,7 @@ fn conv1x1q(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     let it = work_item(gid.x);
-    let cb0 = 2u * it.y;
+    let cb0 = CB * it.y;
     let quads = (p.h * p.w) >> 2u;
     let q0 = it.x * QN;
     var m = init_acc(cb0);
@@ -291,14 +333,21 @@ fn conv1x1q(@builtin(global_invocation_id) gid: vec3<u32>) {
     var wa = cb0 * p.c_in;
     var wb = wa + p.c_in;
     let c_in = runtime_count(p.c_in, gid.x);
+    let step = select(0u, p.c_in, CB > 2u);
     for (var ci = 0u; ci < c_in; ci++) {
         let a = wts[wa];
         let b = wts[wb];
+        let c = wts[wb + step];
+        let d = wts[wb + 2u * step];
         for (var j = 0u; j < 8u; j++) {
             if (j < QN) {
                 let v = x[xi[j] + ci * quads];
                 m.a[j] = mac(m.a[j], a, v);
                 m.b[j] = mac(m.b[j], b, v);
+                if (CB > 2u) {
+                    m.c[j] = mac(m.c[j], c, v);
+                    m.d[j] = mac(m.d[j], d, v);
+                }
             }
         }
         wa += 1u;

@@ -202,6 +202,10 @@ fn row_quad_kernels_on_widths_of_multiples_of_4() {
     conv_case(&g, 134, 7, 10, 6, 20, cp(3, 1, 1, 1, 1, Act::Silu), true); // 5 quads: one 5-quad segment
     conv_case(&g, 135, 5, 9, 5, 36, cp(3, 1, 1, 1, 1, Act::Silu), true); // 9 quads: 5 + 4 of 5
     conv_case(&g, 136, 4, 12, 6, 72, cp(3, 2, 1, 1, 1, Act::Silu), false); // 72 -> 36: 5 + 4 of 5
+    // 16 channels per invocation (c_out a multiple of 16): several groups, residuals
+    conv_case(&g, 137, 16, 32, 6, 40, cp(3, 1, 1, 1, 1, Act::Silu), true);
+    conv_case(&g, 138, 8, 48, 7, 20, cp(1, 1, 0, 1, 1, Act::Silu), true);
+    conv_case(&g, 139, 6, 32, 8, 80, cp(3, 2, 1, 1, 1, Act::Silu), true);
 }
 
 #[test]

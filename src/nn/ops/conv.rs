@@ -34,8 +34,9 @@ pub fn upload_conv(gpu: &Gpu, label: &str, w: &[f32], b: &[f32], c_out: u32, c_i
     if b.len() != c_out as usize {
         return Err(model_err(label, format!("bias has {} values, expected {c_out}", b.len())));
     }
-    // Blocks of 4 channels, padded to an even count: the tiled kernels take 8 channels at once.
-    let ncob = c_out.div_ceil(8) as usize * 2;
+    // Blocks of 4 channels, padded to a multiple of 4 blocks: the tiled kernels take 8
+    // channels at once, the row-quad kernels 8 or 16.
+    let ncob = c_out.div_ceil(16) as usize * 4;
     let mut packed = vec![0f32; ncob * cin_pg as usize * k * 4];
     for co in 0..c_out as usize {
         let (cob, lane) = (co / 4, co % 4);
@@ -175,16 +176,28 @@ pub fn conv_kernel_for(p: &ConvParams, c_in: u32, c_out: u32, h: u32, w: u32) ->
     }
 }
 
+/// Blocks of 4 output channels per invocation of the row-quad kernels (`CB`): 4 (16
+/// channels: each input quad feeds 16 channels) where the channel count is a multiple of 16,
+/// else 2. Measured against 2 in alternating runs: 1.2-1.6x on the 3x3 and 1x1 layers of
+/// 16-256 channels; the weights are padded to 16 channels at upload.
+fn blocks_per_invocation(c_out: u32) -> u32 {
+    if c_out % 16 == 0 {
+        4
+    } else {
+        2
+    }
+}
+
 /// Output quads per invocation (`QN` of conv_quad.wgsl) for a row-quad kernel over output rows
 /// of `row_quads` quads: the count out of 4, 5 and 8 that loads the least per row, counting
-/// the input quads a segment reads (QN + 2 at stride 1, 2 QN + 1 at stride 2) plus its 6
+/// the input quads a segment reads (QN + 2 at stride 1, 2 QN + 1 at stride 2) plus its 3 CB
 /// weight vec4 per kernel row, times the segments (the last may be partly past the row end).
 /// Rows of 5 and 10 quads (the P5 and P4 maps at 640) get 5, rows of 12 and more 8. The 1x1
 /// kernel runs over the whole plane and takes 8.
-fn quads_per_invocation(kernel: &str, row_quads: u32) -> u32 {
+fn quads_per_invocation(kernel: &str, row_quads: u32, cb: u32) -> u32 {
     let cost = |n: u32| {
         let reads = if kernel == "conv3x3s2q" { 2 * n + 1 } else { n + 2 };
-        row_quads.div_ceil(n) * (reads + 6)
+        row_quads.div_ceil(n) * (reads + 3 * cb)
     };
     match kernel {
         "conv1x1q" => 8,
@@ -207,8 +220,6 @@ fn tiled_kernel_for(p: &ConvParams, c_in: u32, c_out: u32) -> &'static str {
     }
 }
 
-/// Output channels per invocation of the row-quad kernels (fixed in conv_quad.wgsl).
-const QUAD_CHANNELS: u32 = 8;
 
 /// `y = act(conv(x) + b) (+ residual)`. `x`, `residual` and `y` may be channel slices, also of
 /// the same buffer (they must not overlap each other in memory).
@@ -250,7 +261,8 @@ pub fn conv2d_path(
         ConvPath::General => "general",
     };
     if kernel.ends_with('q') {
-        let qn = quads_per_invocation(kernel, ow / 4);
+        let cb = blocks_per_invocation(w.c_out);
+        let qn = quads_per_invocation(kernel, ow / 4, cb);
         let segs = if kernel == "conv1x1q" { 1 } else { (ow / 4).div_ceil(qn) };
         let n_inv = if kernel == "conv1x1q" { (oh * ow / 4).div_ceil(qn) } else { segs * oh };
         let u = QuadUniform {
@@ -267,7 +279,7 @@ pub fn conv2d_path(
             act: p.act.code(),
             has_res: residual.is_some() as u32,
             r_off: residual.map_or(0, |r| r.offset),
-            n_cb: w.c_out.div_ceil(QUAD_CHANNELS),
+            n_cb: w.c_out.div_ceil(4 * cb),
             _p: [0; 2],
         };
         let d = make_dispatch_full(
@@ -275,10 +287,10 @@ pub fn conv2d_path(
             format!("{label} {kernel}{qn}"),
             "conv_quad",
             kernel,
-            &[("ACT", p.act.code() as f64), ("HAS_RES", residual.is_some() as u32 as f64), ("QN", qn as f64)],
+            &[("ACT", p.act.code() as f64), ("HAS_RES", residual.is_some() as u32 as f64), ("QN", qn as f64), ("CB", cb as f64)],
             &u,
             &[(1, &w.wts), (2, &w.bias), (3, &x.buffer), (4, res_buf), (5, &y.buffer)],
-            [(n_inv * w.c_out.div_ceil(QUAD_CHANNELS)).div_ceil(64), 1, 1],
+            [(n_inv * w.c_out.div_ceil(4 * cb)).div_ceil(64), 1, 1],
             2 * macs,
             bytes,
         )?;
