@@ -98,3 +98,101 @@ fn dwconv(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) l
         }
     }
 }
+
+// ---- row-quad variant: rows of whole quads (width a multiple of 4, offsets multiples of 4) ----
+//
+// For the reason and layout of conv_quad.wgsl (on lavapipe a kernel pays per load per lane,
+// whatever the load's width): one invocation = QN output quads (4 QN pixels) of one row of one
+// channel, read straight from the storage buffer as quads, no workgroup memory. Per kernel row
+// it loads the QN + 2 HQ input quads under the segment (HQ = ceil(pad / 4) quads of halo on
+// each side, zeros outside the image) and the row's K weights as two vec4 (`wrow`, packed at
+// upload as [c][ky][8]); each tap is then a constant shuffle of two neighbouring quads.
+// Per kernel row: QN + 2 HQ + 2 loads for 4 QN K MACs (QN = 8, 7x7: 12 loads for 224 MACs at
+// dilation 1, 16 at dilation 3), where the staged kernel above does a workgroup-memory load
+// per tap position plus the staging. The arrays are indexed in loops that run to their length
+// (conv_quad.wgsl says why).
+// The padding is a pipeline constant here ("same" padding, (K - 1) DIL / 2), so every tap's
+// quad and shift are constants; so are the epilogue's activation and residual (a uniform
+// branch in them made lavapipe re-specialise the conv kernels at every dispatch,
+// conv_quad.wgsl).
+override QN: u32 = 8u;
+override PAD: u32 = 3u;
+override HQ: u32 = 1u; // halo quads per side: ceil(PAD / 4), at most 3
+override ACT: u32 = 0u;
+override HAS_RES: bool = false;
+
+@group(0) @binding(1) var<storage, read> wrow: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read_write> xq: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read_write> rq: array<vec4<f32>>;
+@group(0) @binding(5) var<storage, read_write> yq: array<vec4<f32>>;
+
+// 4 consecutive values starting `s` (0..3) into quad a, continuing into b.
+fn shifted(a: vec4<f32>, b: vec4<f32>, s: u32) -> vec4<f32> {
+    switch s {
+        case 1u: { return vec4<f32>(a.y, a.z, a.w, b.x); }
+        case 2u: { return vec4<f32>(a.z, a.w, b.x, b.y); }
+        case 3u: { return vec4<f32>(a.w, b.x, b.y, b.z); }
+        default: { return a; }
+    }
+}
+
+@compute @workgroup_size(64)
+fn dwconv_q(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let n = p.tiles_x * p.oh * p.c; // tiles_x = segments per row
+    if (gid.x >= n) {
+        return;
+    }
+    let row = gid.x / p.tiles_x; // channel * oh + oy
+    let seg = gid.x - row * p.tiles_x;
+    let ch = row / p.oh;
+    let oy = row - ch * p.oh;
+    let wq = i32(p.w >> 2u);
+    let planeq = (p.x_off >> 2u) + ch * ((p.h * p.w) >> 2u);
+    let qx0 = i32(seg * QN) - i32(HQ); // first input quad read
+    let b = bias[ch / 4u][ch % 4u];
+    var acc: array<vec4<f32>, 8>;
+    for (var j = 0u; j < 8u; j++) {
+        acc[j] = vec4<f32>(b);
+    }
+    for (var ky = 0u; ky < K; ky++) {
+        let iy = i32(oy + ky * DIL) - i32(PAD);
+        let row_ok = iy >= 0 && iy < i32(p.h);
+        let rb = planeq + u32(clamp(iy, 0, i32(p.h) - 1)) * u32(wq);
+        var q: array<vec4<f32>, 14>;
+        for (var k = 0u; k < 14u; k++) {
+            if (k < QN + 2u * HQ) {
+                let qx = qx0 + i32(k);
+                let ok = row_ok && qx >= 0 && qx < wq;
+                q[k] = select(vec4<f32>(0.0), xq[rb + u32(clamp(qx, 0, wq - 1))], ok);
+            }
+        }
+        let w0 = wrow[(ch * K + ky) * 2u];
+        let w1 = wrow[(ch * K + ky) * 2u + 1u];
+        let wk = array<f32, 8>(w0.x, w0.y, w0.z, w0.w, w1.x, w1.y, w1.z, w1.w);
+        for (var kx = 0u; kx < 8u; kx++) {
+            if (kx < K) {
+                // input pixel of output pixel 4j + m: 4j + m + kx DIL - pad, i.e. offset
+                // 4 HQ + kx DIL - pad from the first quad read
+                let o = 4u * HQ + kx * DIL - PAD;
+                for (var j = 0u; j < 8u; j++) {
+                    if (j < QN) {
+                        let t = 4u * j + o;
+                        let v = shifted(q[min(t >> 2u, 12u)], q[min((t >> 2u) + 1u, 13u)], t & 3u);
+                        acc[j] = fma(vec4<f32>(wk[kx]), v, acc[j]);
+                    }
+                }
+            }
+        }
+    }
+    let owq = p.ow >> 2u;
+    let ob = ch * ((p.oh * p.ow) >> 2u) + oy * owq + seg * QN;
+    for (var j = 0u; j < 8u; j++) {
+        if (j < QN && seg * QN + j < owq) {
+            var v = apply_act4(acc[j], ACT);
+            if (HAS_RES) {
+                v += rq[(p.r_off >> 2u) + ob + j];
+            }
+            yq[(p.y_off >> 2u) + ob + j] = v;
+        }
+    }
+}

@@ -267,6 +267,13 @@ fn depthwise_tiled_kernel_over_several_tiles() {
     conv_case(&g, 111, 3, 3, 17, 33, cp(7, 1, 9, 3, 3, Act::None), true);
     conv_case(&g, 112, 4, 4, 9, 40, cp(3, 1, 1, 1, 4, Act::Silu), false);
     conv_case(&g, 113, 2, 2, 4, 5, cp(7, 1, 9, 3, 2, Act::None), false);
+    // the row-quad depthwise kernel (widths a multiple of 4, "same" padding): both FocalNext
+    // shapes, partial segments, an image narrower than the dilated halo, a 3x3 with SiLU
+    conv_case(&g, 114, 6, 6, 12, 40, cp(7, 1, 3, 1, 6, Act::None), true);
+    conv_case(&g, 115, 5, 5, 10, 52, cp(7, 1, 9, 3, 5, Act::None), true);
+    conv_case(&g, 116, 3, 3, 7, 4, cp(7, 1, 9, 3, 3, Act::None), true);
+    conv_case(&g, 117, 4, 4, 9, 20, cp(3, 1, 1, 1, 4, Act::Silu), false);
+    conv_case(&g, 118, 9, 9, 5, 16, cp(7, 1, 3, 1, 9, Act::Gelu), true);
 }
 
 #[test]

@@ -12,6 +12,9 @@ pub struct ConvWeights {
     pub(crate) wts: wgpu::Buffer,
     /// `[ceil(c_out/4)]` vec4.
     pub(crate) bias: wgpu::Buffer,
+    /// Depthwise kernels up to 8 wide only: `[c][kh][8]` (taps padded to 8), the rows the
+    /// row-quad depthwise kernel reads as two vec4 (`dwconv.wgsl`, `dwconv_q`).
+    pub(crate) dw_rows: Option<wgpu::Buffer>,
 }
 
 /// Upload OIHW weights `w` `[c_out, c_in/groups, kh, kw]` (BatchNorm already folded) and bias `b`.
@@ -50,12 +53,24 @@ pub fn upload_conv(gpu: &Gpu, label: &str, w: &[f32], b: &[f32], c_out: u32, c_i
     }
     let mut bias = vec![0f32; ncob * 4];
     bias[..c_out as usize].copy_from_slice(b);
+    let depthwise = p.groups == c_in && p.groups == c_out;
+    let dw_rows = (depthwise && p.kw <= 8).then(|| {
+        let (kh, kw) = (p.kh as usize, p.kw as usize);
+        let mut rows = vec![0f32; c_out as usize * kh * 8];
+        for c in 0..c_out as usize {
+            for ky in 0..kh {
+                rows[(c * kh + ky) * 8..][..kw].copy_from_slice(&w[(c * kh + ky) * kw..][..kw]);
+            }
+        }
+        gpu.storage_init(&format!("{label}.wrows"), &rows)
+    });
     Ok(ConvWeights {
         c_out,
         c_in,
         params: p,
         wts: gpu.storage_init(&format!("{label}.w"), &packed),
         bias: gpu.storage_init(&format!("{label}.b"), &bias),
+        dw_rows,
     })
 }
 
@@ -291,6 +306,55 @@ pub fn conv2d_path(
             &u,
             &[(1, &w.wts), (2, &w.bias), (3, &x.buffer), (4, res_buf), (5, &y.buffer)],
             [(n_inv * w.c_out.div_ceil(4 * cb)).div_ceil(64), 1, 1],
+            2 * macs,
+            bytes,
+        )?;
+        return Ok(vec![d]);
+    }
+    // Depthwise with "same" padding over rows of whole quads: the row-quad kernel.
+    let same_pad = p.kh == p.kw && p.pad * 2 == (p.kw - 1) * p.dilation && p.pad <= 12;
+    let dw_quad = path == ConvPath::Auto && kernel == "dwconv" && aligned && same_pad && x.w() % 4 == 0;
+    if let (true, Some(rows)) = (dw_quad, &w.dw_rows) {
+        let hq = p.pad.div_ceil(4);
+        let row_quads = ow / 4;
+        let qn = [8u32, 5, 4].into_iter().min_by_key(|&n| row_quads.div_ceil(n) * (n + 2 * hq + 2)).unwrap_or(8);
+        let segs = row_quads.div_ceil(qn);
+        let u = DwUniform {
+            c: w.c_in,
+            h: x.h(),
+            w: x.w(),
+            x_off: x.offset,
+            kh: p.kh,
+            kw: p.kw,
+            dil: p.dilation,
+            pad: p.pad,
+            act: p.act.code(),
+            has_res: residual.is_some() as u32,
+            r_off: residual.map_or(0, |r| r.offset),
+            y_off: y.offset,
+            tiles_x: segs,
+            oh,
+            ow,
+            _p: 0,
+        };
+        let consts = [
+            ("K", p.kh as f64),
+            ("DIL", p.dilation as f64),
+            ("QN", qn as f64),
+            ("PAD", p.pad as f64),
+            ("HQ", hq as f64),
+            ("ACT", p.act.code() as f64),
+            ("HAS_RES", residual.is_some() as u32 as f64),
+        ];
+        let d = make_dispatch_full(
+            gpu,
+            format!("{label} dwconv{}x{}d{}q{qn}", p.kh, p.kw, p.dilation),
+            "dwconv",
+            "dwconv_q",
+            &consts,
+            &u,
+            &[(1, rows), (2, &w.bias), (3, &x.buffer), (4, res_buf), (5, &y.buffer)],
+            [(segs * oh * w.c_out).div_ceil(64), 1, 1],
             2 * macs,
             bytes,
         )?;
