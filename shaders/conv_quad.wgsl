@@ -183,66 +183,6 @@ fn row_item(g: u32) -> RowItem {
     return RowItem(CB * it.y, oy, it.x - oy * p.segs);
 }
 
-@compute @workgroup_size(64)
-fn conv3x3q(@builtin(global_invocation_id) gid: vec3<u32>) {
-    // Invocations past the last item leave at once (this also keeps every branch below
-    // per-invocation, see runtime_count).
-    if (gid.x >= p.n_inv * p.n_cb) {
-        return;
-    }
-    let r = row_item(gid.x);
-    var m = init_acc(r.cb0);
-    let wq = i32(p.w >> 2u);
-    let quads = (p.h * p.w) >> 2u;
-    let qx0 = i32(r.seg * QN) - 1; // the input quad left of the segment
-    var wa = r.cb0 * p.c_in * 9u;
-    var wb = wa + p.c_in * 9u;
-    let c_in = runtime_count(p.c_in, gid.x);
-    for (var ci = 0u; ci < c_in; ci++) {
-        let plane = (p.x_off >> 2u) + ci * quads;
-        for (var ky = 0u; ky < 3u; ky++) {
-            let iy = i32(r.oy) + i32(ky) - 1;
-            let row_ok = iy >= 0 && iy < i32(p.h);
-            let rb = plane + u32(clamp(iy, 0, i32(p.h) - 1)) * u32(wq);
-            var q: array<vec4<f32>, 10>;
-            for (var k = 0u; k < 10u; k++) {
-                if (k < QN + 2u) {
-                    q[k] = load_quad(rb, row_ok, qx0 + i32(k), wq);
-                }
-            }
-            let a0 = wts[wa];
-            let a1 = wts[wa + 1u];
-            let a2 = wts[wa + 2u];
-            let b0 = wts[wb];
-            let b1 = wts[wb + 1u];
-            let b2 = wts[wb + 2u];
-            // blocks c and d (CB = 4): their weights follow b's by 1 and 2 blocks
-            let wc = wb + select(0u, p.c_in * 9u, CB > 2u);
-            let wd = wc + select(0u, p.c_in * 9u, CB > 2u);
-            let c0 = wts[wc];
-            let c1 = wts[wc + 1u];
-            let c2 = wts[wc + 2u];
-            let d0 = wts[wd];
-            let d1 = wts[wd + 1u];
-            let d2 = wts[wd + 2u];
-            for (var j = 0u; j < 8u; j++) {
-                if (j < QN) {
-                    m.a[j] = taps_s1(m.a[j], a0, a1, a2, q[j], q[j + 1u], q[j + 2u]);
-                    m.b[j] = taps_s1(m.b[j], b0, b1, b2, q[j], q[j + 1u], q[j + 2u]);
-                    if (CB > 2u) {
-                        m.c[j] = taps_s1(m.c[j], c0, c1, c2, q[j], q[j + 1u], q[j + 2u]);
-                        m.d[j] = taps_s1(m.d[j], d0, d1, d2, q[j], q[j + 1u], q[j + 2u]);
-                    }
-                }
-            }
-            wa += 3u;
-            wb += 3u;
-        }
-    }
-    let owq = p.ow >> 2u;
-    store_acc(m, r.cb0, r.oy * owq + r.seg * QN, owq - r.seg * QN);
-}
-
 // The three taps of one kernel row for one output quad, stride 2: output pixel 4j+m reads
 // input pixels 8j+2m-1 .. 8j+2m+1, i.e. the input quads `a` (8j-4..8j-1), `b` (8j..8j+3) and
 // `c` (8j+4..8j+7).
@@ -253,62 +193,90 @@ fn taps_s2(m: mat4x4<f32>, wl: vec4<f32>, wm: vec4<f32>, wr: vec4<f32>, a: vec4<
     return mac(mac(mac(m, wl, l), wm, e), wr, r);
 }
 
-@compute @workgroup_size(64)
-fn conv3x3s2q(@builtin(global_invocation_id) gid: vec3<u32>) {
-    if (gid.x >= p.n_inv * p.n_cb) {
+// The three weight vec4 (taps kx = 0, 1, 2) of one kernel row of one channel block.
+struct Row3 {
+    l: vec4<f32>,
+    m: vec4<f32>,
+    r: vec4<f32>,
+}
+
+fn row3(i: u32) -> Row3 {
+    return Row3(wts[i], wts[i + 1u], wts[i + 2u]);
+}
+
+// One kernel row for one output quad at stride s (1 or 2, a constant after inlining): the
+// input quads a, b, c are q[s j], q[s j + 1], q[s j + 2] of the row's loaded quads.
+fn taps(m: mat4x4<f32>, w: Row3, a: vec4<f32>, b: vec4<f32>, c: vec4<f32>, s: u32) -> mat4x4<f32> {
+    if (s == 2u) {
+        return taps_s2(m, w.l, w.m, w.r, a, b, c);
+    }
+    return taps_s1(m, w.l, w.m, w.r, a, b, c);
+}
+
+// The 3x3 pad-1 kernels at stride s: invocation g computes QN output quads of one row for 4 CB
+// channels. Per input channel and kernel row it loads the row's input quads under the
+// segment (QN + 2 at stride 1, 2 QN + 1 at stride 2: a quad of halo on each side) and 3 CB
+// weight vec4.
+fn conv3x3_rows(g: u32, s: u32) {
+    // Invocations past the last item leave at once (this also keeps every branch below
+    // per-invocation, see runtime_count).
+    if (g >= p.n_inv * p.n_cb) {
         return;
     }
-    let r = row_item(gid.x);
+    let r = row_item(g);
     var m = init_acc(r.cb0);
     let wq = i32(p.w >> 2u);
     let quads = (p.h * p.w) >> 2u;
-    let qx0 = 2 * i32(r.seg * QN) - 1; // QN output quads read input quads qx0 .. qx0 + 2 QN
-    var wa = r.cb0 * p.c_in * 9u;
-    var wb = wa + p.c_in * 9u;
-    let c_in = runtime_count(p.c_in, gid.x);
+    let qx0 = i32(s * r.seg * QN) - 1; // the input quad left of the segment
+    let n_load = select(QN + 2u, 2u * QN + 1u, s == 2u);
+    let blk = p.c_in * 9u; // one channel block's weights
+    // blocks c and d exist only at CB = 4: otherwise they alias b (loaded, never used)
+    let extra = select(0u, blk, CB > 2u);
+    var wa = r.cb0 * blk;
+    let c_in = runtime_count(p.c_in, g);
     for (var ci = 0u; ci < c_in; ci++) {
         let plane = (p.x_off >> 2u) + ci * quads;
         for (var ky = 0u; ky < 3u; ky++) {
-            let iy = 2 * i32(r.oy) + i32(ky) - 1;
+            let iy = i32(s * r.oy) + i32(ky) - 1;
             let row_ok = iy >= 0 && iy < i32(p.h);
             let rb = plane + u32(clamp(iy, 0, i32(p.h) - 1)) * u32(wq);
             var q: array<vec4<f32>, 17>;
             for (var k = 0u; k < 17u; k++) {
-                if (k < 2u * QN + 1u) {
+                if (k < n_load) {
                     q[k] = load_quad(rb, row_ok, qx0 + i32(k), wq);
                 }
             }
-            let a0 = wts[wa];
-            let a1 = wts[wa + 1u];
-            let a2 = wts[wa + 2u];
-            let b0 = wts[wb];
-            let b1 = wts[wb + 1u];
-            let b2 = wts[wb + 2u];
-            // blocks c and d (CB = 4): their weights follow b's by 1 and 2 blocks
-            let wc = wb + select(0u, p.c_in * 9u, CB > 2u);
-            let wd = wc + select(0u, p.c_in * 9u, CB > 2u);
-            let c0 = wts[wc];
-            let c1 = wts[wc + 1u];
-            let c2 = wts[wc + 2u];
-            let d0 = wts[wd];
-            let d1 = wts[wd + 1u];
-            let d2 = wts[wd + 2u];
+            let wb = wa + blk;
+            let wa_ = row3(wa);
+            let wb_ = row3(wb);
+            let wc_ = row3(wb + extra);
+            let wd_ = row3(wb + 2u * extra);
             for (var j = 0u; j < 8u; j++) {
                 if (j < QN) {
-                    m.a[j] = taps_s2(m.a[j], a0, a1, a2, q[2u * j], q[2u * j + 1u], q[2u * j + 2u]);
-                    m.b[j] = taps_s2(m.b[j], b0, b1, b2, q[2u * j], q[2u * j + 1u], q[2u * j + 2u]);
+                    let i = s * j;
+                    m.a[j] = taps(m.a[j], wa_, q[i], q[i + 1u], q[i + 2u], s);
+                    m.b[j] = taps(m.b[j], wb_, q[i], q[i + 1u], q[i + 2u], s);
                     if (CB > 2u) {
-                        m.c[j] = taps_s2(m.c[j], c0, c1, c2, q[2u * j], q[2u * j + 1u], q[2u * j + 2u]);
-                        m.d[j] = taps_s2(m.d[j], d0, d1, d2, q[2u * j], q[2u * j + 1u], q[2u * j + 2u]);
+                        m.c[j] = taps(m.c[j], wc_, q[i], q[i + 1u], q[i + 2u], s);
+                        m.d[j] = taps(m.d[j], wd_, q[i], q[i + 1u], q[i + 2u], s);
                     }
                 }
             }
             wa += 3u;
-            wb += 3u;
         }
     }
     let owq = p.ow >> 2u;
     store_acc(m, r.cb0, r.oy * owq + r.seg * QN, owq - r.seg * QN);
+}
+
+@compute @workgroup_size(64)
+fn conv3x3q(@builtin(global_invocation_id) gid: vec3<u32>) {
+    conv3x3_rows(gid.x, 1u);
+}
+
+@compute @workgroup_size(64)
+fn conv3x3s2q(@builtin(global_invocation_id) gid: vec3<u32>) {
+    conv3x3_rows(gid.x, 2u);
 }
 
 // 1x1: the plane is a flat run of quads; invocation = quads QN i .. QN i + QN - 1 x 8 channels

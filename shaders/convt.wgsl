@@ -125,18 +125,18 @@ fn convt2x2q(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_i
         return;
     }
     let co0 = cob * 4u;
-    let ya = qa / wq;
-    let xa = qa - ya * wq;
-    put_quad(a00, co0, 2u * ya, 2u * xa);
-    put_quad(a01, co0, 2u * ya, 2u * xa + 1u);
-    put_quad(a10, co0, 2u * ya + 1u, 2u * xa);
-    put_quad(a11, co0, 2u * ya + 1u, 2u * xa + 1u);
+    put_patch(a00, a01, a10, a11, co0, qa, wq);
     if (2u * gid.x + 1u < quads) {
-        let yb = qb / wq;
-        let xb = qb - yb * wq;
-        put_quad(b00, co0, 2u * yb, 2u * xb);
-        put_quad(b01, co0, 2u * yb, 2u * xb + 1u);
-        put_quad(b10, co0, 2u * yb + 1u, 2u * xb);
-        put_quad(b11, co0, 2u * yb + 1u, 2u * xb + 1u);
+        put_patch(b00, b01, b10, b11, co0, qb, wq);
     }
+}
+
+// The 2 x 2 output quads of input quad q (row q / wq, quad column q mod wq).
+fn put_patch(m00: mat4x4<f32>, m01: mat4x4<f32>, m10: mat4x4<f32>, m11: mat4x4<f32>, co0: u32, q: u32, wq: u32) {
+    let iy = q / wq;
+    let ix = q - iy * wq;
+    put_quad(m00, co0, 2u * iy, 2u * ix);
+    put_quad(m01, co0, 2u * iy, 2u * ix + 1u);
+    put_quad(m10, co0, 2u * iy + 1u, 2u * ix);
+    put_quad(m11, co0, 2u * iy + 1u, 2u * ix + 1u);
 }

@@ -159,6 +159,30 @@ struct DwUniform {
     _p: u32,
 }
 
+/// The uniform of both depthwise kernels; `tiles_x` is the staged kernel's tiles per row or the
+/// row-quad kernel's segments per row.
+fn dw_uniform(x: &Tensor, w: &ConvWeights, residual: Option<&Tensor>, y: &Tensor, (oh, ow): (u32, u32), tiles_x: u32) -> DwUniform {
+    let p = w.params;
+    DwUniform {
+        c: w.c_in,
+        h: x.h(),
+        w: x.w(),
+        x_off: x.offset,
+        kh: p.kh,
+        kw: p.kw,
+        dil: p.dilation,
+        pad: p.pad,
+        act: p.act.code(),
+        has_res: residual.is_some() as u32,
+        r_off: residual.map_or(0, |r| r.offset),
+        y_off: y.offset,
+        tiles_x,
+        oh,
+        ow,
+        _p: 0,
+    }
+}
+
 /// Output pixels per invocation of the tiled kernels (`PXN` in conv_tiled.wgsl). Measured on
 /// lavapipe, same run: 8 gives 1.5-3x the GFLOP/s of 4 on 1x1 and 3x3 (docs/kernels.md).
 const TILED_PIXELS: u32 = 8;
@@ -319,24 +343,7 @@ pub fn conv2d_path(
         let row_quads = ow / 4;
         let qn = [8u32, 5, 4].into_iter().min_by_key(|&n| row_quads.div_ceil(n) * (n + 2 * hq + 2)).unwrap_or(8);
         let segs = row_quads.div_ceil(qn);
-        let u = DwUniform {
-            c: w.c_in,
-            h: x.h(),
-            w: x.w(),
-            x_off: x.offset,
-            kh: p.kh,
-            kw: p.kw,
-            dil: p.dilation,
-            pad: p.pad,
-            act: p.act.code(),
-            has_res: residual.is_some() as u32,
-            r_off: residual.map_or(0, |r| r.offset),
-            y_off: y.offset,
-            tiles_x: segs,
-            oh,
-            ow,
-            _p: 0,
-        };
+        let u = dw_uniform(x, w, residual, y, (oh, ow), segs);
         let consts = [
             ("K", p.kh as f64),
             ("DIL", p.dilation as f64),
@@ -362,24 +369,7 @@ pub fn conv2d_path(
     }
     if kernel == "dwconv" {
         let tiles_x = ow.div_ceil(64);
-        let u = DwUniform {
-            c: w.c_in,
-            h: x.h(),
-            w: x.w(),
-            x_off: x.offset,
-            kh: p.kh,
-            kw: p.kw,
-            dil: p.dilation,
-            pad: p.pad,
-            act: p.act.code(),
-            has_res: residual.is_some() as u32,
-            r_off: residual.map_or(0, |r| r.offset),
-            y_off: y.offset,
-            tiles_x,
-            oh,
-            ow,
-            _p: 0,
-        };
+        let u = dw_uniform(x, w, residual, y, (oh, ow), tiles_x);
         let d = make_dispatch_full(
             gpu,
             format!("{label} dwconv{}x{}d{}", p.kh, p.kw, p.dilation),
