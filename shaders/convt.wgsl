@@ -101,7 +101,10 @@ fn convt2x2q(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_i
     var ia = (p.x_off >> 2u) + qa;
     var ib = (p.x_off >> 2u) + qb;
     var wb = cob * p.c_in * 4u;
-    for (var ci = 0u; ci < p.c_in; ci++) {
+    // a per-invocation trip count, so lavapipe does not re-specialise the kernel per layer
+    // (conv_quad.wgsl, runtime_count)
+    let c_in = select(p.c_in, 0u, gid.x == 0xffffffffu);
+    for (var ci = 0u; ci < c_in; ci++) {
         let va = xq[ia];
         let vb = xq[ib];
         let w00 = wts[wb];
