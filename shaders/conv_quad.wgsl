@@ -40,8 +40,7 @@
 struct Params {
     c_in: u32, h: u32, w: u32, x_off: u32,
     c_out: u32, oh: u32, ow: u32, y_off: u32,
-    segs: u32, n_inv: u32, _act: u32, _has_res: u32,
-    r_off: u32, n_cb: u32, _p1: u32, _p2: u32,
+    segs: u32, n_inv: u32, r_off: u32, n_cb: u32,
 }
 
 // Bindings as include/conv_bindings.wgsl, with the activations typed as quads; the element

@@ -74,9 +74,11 @@ pub fn upload_conv(gpu: &Gpu, label: &str, w: &[f32], b: &[f32], c_out: u32, c_i
     })
 }
 
+/// The first 8 words of the uniform of every dense conv kernel family (`Params` in conv.wgsl,
+/// conv_tiled.wgsl and conv_quad.wgsl): input and output shapes and view offsets.
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct ConvUniform {
+struct ConvShape {
     c_in: u32,
     h: u32,
     w: u32,
@@ -85,6 +87,18 @@ struct ConvUniform {
     oh: u32,
     ow: u32,
     y_off: u32,
+}
+
+impl ConvShape {
+    fn new(x: &Tensor, w: &ConvWeights, y: &Tensor, (oh, ow): (u32, u32)) -> ConvShape {
+        ConvShape { c_in: w.c_in, h: x.h(), w: x.w(), x_off: x.offset, c_out: w.c_out, oh, ow, y_off: y.offset }
+    }
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct ConvUniform {
+    shape: ConvShape,
     kh: u32,
     kw: u32,
     stride: u32,
@@ -102,14 +116,7 @@ struct ConvUniform {
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct TiledUniform {
-    c_in: u32,
-    h: u32,
-    w: u32,
-    x_off: u32,
-    c_out: u32,
-    oh: u32,
-    ow: u32,
-    y_off: u32,
+    shape: ConvShape,
     stride: u32,
     pad: u32,
     act: u32,
@@ -121,21 +128,11 @@ struct TiledUniform {
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct QuadUniform {
-    c_in: u32,
-    h: u32,
-    w: u32,
-    x_off: u32,
-    c_out: u32,
-    oh: u32,
-    ow: u32,
-    y_off: u32,
+    shape: ConvShape,
     segs: u32,
     n_inv: u32,
-    act: u32,
-    has_res: u32,
     r_off: u32,
     n_cb: u32,
-    _p: [u32; 2],
 }
 
 #[repr(C)]
@@ -234,14 +231,18 @@ fn blocks_per_invocation(c_out: u32) -> u32 {
 /// Rows of 5 and 10 quads (the P5 and P4 maps at 640) get 5, rows of 12 and more 8. The 1x1
 /// kernel runs over the whole plane and takes 8.
 fn quads_per_invocation(kernel: &str, row_quads: u32, cb: u32) -> u32 {
-    let cost = |n: u32| {
-        let reads = if kernel == "conv3x3s2q" { 2 * n + 1 } else { n + 2 };
-        row_quads.div_ceil(n) * (reads + 3 * cb)
-    };
     match kernel {
         "conv1x1q" => 8,
-        _ => [8, 5, 4].into_iter().min_by_key(|&n| cost(n)).unwrap_or(8),
+        "conv3x3s2q" => fewest_loads_per_row(row_quads, |n| 2 * n + 1 + 3 * cb),
+        _ => fewest_loads_per_row(row_quads, |n| n + 2 + 3 * cb),
     }
+}
+
+/// Out of 8, 5 and 4 output quads per invocation (the QN of conv_quad.wgsl and dwconv.wgsl), the
+/// one whose segments load the least over a row of `row_quads` quads, given the loads of one
+/// segment of QN quads per kernel row; ties go to the larger QN.
+fn fewest_loads_per_row(row_quads: u32, segment_loads: impl Fn(u32) -> u32) -> u32 {
+    [8, 5, 4].into_iter().min_by_key(|&n| row_quads.div_ceil(n) * segment_loads(n)).unwrap_or(8)
 }
 
 /// The kernel [`ConvPath::Tiled`] picks (the choice before the row-quad kernels).
@@ -258,7 +259,6 @@ fn tiled_kernel_for(p: &ConvParams, c_in: u32, c_out: u32) -> &'static str {
         "general"
     }
 }
-
 
 /// `y = act(conv(x) + b) (+ residual)`. `x`, `residual` and `y` may be channel slices, also of
 /// the same buffer (they must not overlap each other in memory).
@@ -305,21 +305,11 @@ pub fn conv2d_path(
         let segs = if kernel == "conv1x1q" { 1 } else { (ow / 4).div_ceil(qn) };
         let n_inv = if kernel == "conv1x1q" { (oh * ow / 4).div_ceil(qn) } else { segs * oh };
         let u = QuadUniform {
-            c_in: w.c_in,
-            h: x.h(),
-            w: x.w(),
-            x_off: x.offset,
-            c_out: w.c_out,
-            oh,
-            ow,
-            y_off: y.offset,
+            shape: ConvShape::new(x, w, y, (oh, ow)),
             segs,
             n_inv,
-            act: p.act.code(),
-            has_res: residual.is_some() as u32,
             r_off: residual.map_or(0, |r| r.offset),
             n_cb: w.c_out.div_ceil(4 * cb),
-            _p: [0; 2],
         };
         let d = make_dispatch_full(
             gpu,
@@ -341,7 +331,8 @@ pub fn conv2d_path(
     if let (true, Some(rows)) = (dw_quad, &w.dw_rows) {
         let hq = p.pad.div_ceil(4);
         let row_quads = ow / 4;
-        let qn = [8u32, 5, 4].into_iter().min_by_key(|&n| row_quads.div_ceil(n) * (n + 2 * hq + 2)).unwrap_or(8);
+        // the segment's quads and halo, and the row's two weight vec4
+        let qn = fewest_loads_per_row(row_quads, |n| n + 2 * hq + 2);
         let segs = row_quads.div_ceil(qn);
         let u = dw_uniform(x, w, residual, y, (oh, ow), segs);
         let consts = [
@@ -386,14 +377,7 @@ pub fn conv2d_path(
     }
     if kernel != "general" {
         let u = TiledUniform {
-            c_in: w.c_in,
-            h: x.h(),
-            w: x.w(),
-            x_off: x.offset,
-            c_out: w.c_out,
-            oh,
-            ow,
-            y_off: y.offset,
+            shape: ConvShape::new(x, w, y, (oh, ow)),
             stride: p.stride,
             pad: p.pad,
             act: p.act.code(),
@@ -420,14 +404,7 @@ pub fn conv2d_path(
     let tiles_x = ow.div_ceil(4);
     let n_tiles = oh * tiles_x;
     let u = ConvUniform {
-        c_in: w.c_in,
-        h: x.h(),
-        w: x.w(),
-        x_off: x.offset,
-        c_out: w.c_out,
-        oh,
-        ow,
-        y_off: y.offset,
+        shape: ConvShape::new(x, w, y, (oh, ow)),
         kh: p.kh,
         kw: p.kw,
         stride: p.stride,
