@@ -132,28 +132,37 @@ fn table(gpu: &Gpu) {
     let clock = if ts.is_some() { "GPU timestamps" } else { "wall clock" };
     println!("adapter: {}; {clock}; median of {runs}", gpu.describe());
     println!(
-        "{:<34} {:>10} {:>9} {:>8} {:>7} | {:>9} {:>8} | {:>9} {:>8} {:>7} | {:>6} {:>6}",
-        "shape", "kernel", "ms", "GFLOP/s", "GB/s", "tiled ms", "GFLOP/s", "general", "GFLOP/s", "GB/s", "vs tiled", "vs general"
+        "{:<34} {:>10} {:>9} {:>8} {:>7} | {:>8} {:>7} | {:>8} {:>7} | {:>8} {:>7} | {:>6} {:>6} {:>6}",
+        "shape", "kernel", "ms", "GFLOP/s", "GB/s", "quads ms", "GFLOP/s", "tiled ms", "GFLOP/s", "general", "GFLOP/s", "vs quads", "vs tiled", "vs general"
     );
+    let paths = [ConvPath::Auto, ConvPath::Quads, ConvPath::Tiled, ConvPath::General];
     for s in selected() {
-        let mut row = Vec::new();
-        for path in [ConvPath::Auto, ConvPath::Tiled, ConvPath::General] {
-            let p = prepare(gpu, &s, path);
+        let prepared: Vec<Prepared> = paths.iter().map(|&path| prepare(gpu, &s, path)).collect();
+        for p in &prepared {
             run_once(gpu, &p.ds, None); // compile + warm up
-            let all: Vec<f64> = (0..runs).map(|_| run_once(gpu, &p.ds, ts.as_ref().map(|(q, b)| (q, b)))).collect();
-            if std::env::var_os("KERNELS_VERBOSE").is_some() {
-                eprintln!("{} {path:?}: {all:.1?}", s.name);
+        }
+        // The paths take turns, run by run, so that the machine's drift hits them alike.
+        let mut all = vec![Vec::new(); paths.len()];
+        for _ in 0..runs {
+            for (p, times) in prepared.iter().zip(&mut all) {
+                times.push(run_once(gpu, &p.ds, ts.as_ref().map(|(q, b)| (q, b))));
             }
-            let ms = median(all);
+        }
+        let mut row = Vec::new();
+        for ((p, times), path) in prepared.iter().zip(all).zip(paths) {
+            if std::env::var_os("KERNELS_VERBOSE").is_some() {
+                eprintln!("{} {path:?} {}: {times:.1?}", s.name, p.ds[0].label);
+            }
+            let ms = median(times);
             let flops: u64 = p.ds.iter().map(|d| d.flops).sum();
             let bytes: u64 = p.ds.iter().map(|d| d.bytes).sum();
             row.push((ms, flops as f64 / ms * 1e-6, bytes as f64 / ms * 1e-6));
         }
-        let kernel = ops::conv_kernel_for(&s.p, s.c_in, s.c_out, s.hw, s.hw);
+        let kernel = prepared[0].ds[0].label.rsplit(' ').next().unwrap_or("").to_string();
         println!(
-            "{:<34} {:>10} {:>9.2} {:>8.2} {:>7.2} | {:>9.2} {:>8.2} | {:>9.2} {:>8.2} {:>7.2} | {:>5.2}x {:>5.2}x",
-            s.name, kernel, row[0].0, row[0].1, row[0].2, row[1].0, row[1].1, row[2].0, row[2].1, row[2].2,
-            row[1].0 / row[0].0, row[2].0 / row[0].0
+            "{:<34} {:>10} {:>9.2} {:>8.2} {:>7.2} | {:>8.2} {:>7.2} | {:>8.2} {:>7.2} | {:>8.2} {:>7.2} | {:>5.2}x {:>5.2}x {:>5.2}x",
+            s.name, kernel, row[0].0, row[0].1, row[0].2, row[1].0, row[1].1, row[2].0, row[2].1, row[3].0, row[3].1,
+            row[1].0 / row[0].0, row[2].0 / row[0].0, row[3].0 / row[0].0
         );
     }
     let filter = std::env::var("KERNELS_FILTER").unwrap_or_default();

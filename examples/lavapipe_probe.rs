@@ -11,6 +11,8 @@ const SRC: &str = r#"
 @group(0) @binding(2) var tex: texture_2d<f32>;
 @group(0) @binding(3) var<storage, read_write> out: array<f32>;
 @group(0) @binding(4) var<storage, read> xs4: array<vec4<f32>>;
+@group(0) @binding(5) var<storage, read> xs8: array<vec4<u64>>;
+@group(0) @binding(6) var<storage, read> xs2: array<vec2<u64>>;
 var<workgroup> sh: array<f32, 4096>;
 override ITERS: u32 = 256u;
 const MASK: u32 = 16383u;
@@ -35,6 +37,30 @@ fn ssbo_vec4_typed_lane(@builtin(workgroup_id) w: vec3<u32>, @builtin(local_invo
     var acc = vec4<f32>(0.0);
     for (var i = 0u; i < ITERS; i += 4u) {
         acc = fma(acc, vec4<f32>(0.999), xs4[(w.x * 64u + l.x + i * 64u) & 4095u]);
+    }
+    out[w.x * 64u + l.x] = acc.x + acc.y + acc.z + acc.w;
+}
+@compute @workgroup_size(64)
+fn ssbo_u64x4_lane(@builtin(workgroup_id) w: vec3<u32>, @builtin(local_invocation_id) l: vec3<u32>) {
+    var acc = vec4<f32>(0.0);
+    var acc2 = vec4<f32>(0.0);
+    for (var i = 0u; i < ITERS; i += 8u) {
+        let v = xs8[(w.x * 64u + l.x + i * 64u) & 2047u];
+        let lo = bitcast<vec4<f32>>(vec4<u32>(u32(v.x), u32(v.y), u32(v.z), u32(v.w)));
+        let hi = bitcast<vec4<f32>>(vec4<u32>(u32(v.x >> 32u), u32(v.y >> 32u), u32(v.z >> 32u), u32(v.w >> 32u)));
+        acc = fma(acc, vec4<f32>(0.999), lo);
+        acc2 = fma(acc2, vec4<f32>(0.999), hi);
+    }
+    acc += acc2;
+    out[w.x * 64u + l.x] = acc.x + acc.y + acc.z + acc.w;
+}
+@compute @workgroup_size(64)
+fn ssbo_u64x2_lane(@builtin(workgroup_id) w: vec3<u32>, @builtin(local_invocation_id) l: vec3<u32>) {
+    var acc = vec4<f32>(0.0);
+    for (var i = 0u; i < ITERS; i += 4u) {
+        let v = xs2[(w.x * 64u + l.x + i * 64u) & 4095u];
+        let q = bitcast<vec4<f32>>(vec4<u32>(u32(v.x), u32(v.x >> 32u), u32(v.y), u32(v.y >> 32u)));
+        acc = fma(acc, vec4<f32>(0.999), q);
     }
     out[w.x * 64u + l.x] = acc.x + acc.y + acc.z + acc.w;
 }
@@ -125,7 +151,7 @@ fn main() {
     let groups = 512u32;
     let out = dev.create_buffer(&wgpu::BufferDescriptor { label: None, size: groups as u64 * 64 * 4, usage: wgpu::BufferUsages::STORAGE, mapped_at_creation: false });
     let iters = 256u32;
-    for entry in ["fma_only", "ssbo_lane", "ssbo_vec4_lane", "ssbo_vec4_typed_lane", "ssbo_wg_uniform", "ubo_lane", "ubo_vec4_lane", "ubo_loop_uniform", "tex_lane", "tex4_lane", "shared_lane"] {
+    for entry in ["fma_only", "ssbo_lane", "ssbo_vec4_lane", "ssbo_vec4_typed_lane", "ssbo_u64x4_lane", "ssbo_u64x2_lane", "ssbo_wg_uniform", "ubo_lane", "ubo_vec4_lane", "ubo_loop_uniform", "tex_lane", "tex4_lane", "shared_lane"] {
         let pipe = dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
             label: None,
             layout: None,
@@ -142,11 +168,15 @@ fn main() {
             (2, wgpu::BindingResource::TextureView(&view)),
             (3, wgpu::BindingResource::Buffer(out.as_entire_buffer_binding())),
             (4, wgpu::BindingResource::Buffer(xs.as_entire_buffer_binding())),
+            (5, wgpu::BindingResource::Buffer(xs.as_entire_buffer_binding())),
+            (6, wgpu::BindingResource::Buffer(xs.as_entire_buffer_binding())),
         ];
         let uses: &[u32] = match entry {
             "fma_only" | "shared_lane" => &[3],
             "ubo_lane" | "ubo_vec4_lane" | "ubo_loop_uniform" => &[1, 3],
             "ssbo_vec4_typed_lane" => &[3, 4],
+            "ssbo_u64x4_lane" => &[3, 5],
+            "ssbo_u64x2_lane" => &[3, 6],
             "tex_lane" | "tex4_lane" => &[2, 3],
             _ => &[0, 3],
         };

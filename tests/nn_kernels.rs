@@ -125,13 +125,16 @@ fn conv_case(gpu: &Gpu, seed: u64, c_in: u32, c_out: u32, h: u32, w: u32, p: Con
     let cw = ops::upload_conv(gpu, "t", &wt, &b, c_out, c_in, p).unwrap();
     let xt = Tensor::new(gpu.storage_init("x", &x), 0, [c_in, h, w]);
     let rt = Tensor::new(gpu.storage_init("r", &res), 0, [c_out, oh, ow]);
-    // Both the kernel Auto picks and the general kernel, on the same data.
-    for path in [ops::ConvPath::Auto, ops::ConvPath::Tiled, ops::ConvPath::General] {
+    // Every path on the same data: the kernel Auto picks (row-octet where the device and shape
+    // allow), the row-quad choice, the tiled choice and the general kernel.
+    for path in [ops::ConvPath::Auto, ops::ConvPath::Quads, ops::ConvPath::Tiled, ops::ConvPath::General] {
         let yt = Tensor::new(gpu.storage("y", (c_out * oh * ow * 4) as u64), 0, [c_out, oh, ow]);
         let ds = ops::conv2d_path(gpu, "t", &xt, &cw, with_res.then_some(&rt), &yt, path).unwrap();
         assert_eq!(ds.len(), 1);
+        let quad = ops::conv_kernel_for(&p, c_in, c_out, h, w);
         let kernel = match path {
-            ops::ConvPath::Auto => ops::conv_kernel_for(&p, c_in, c_out, h, w),
+            ops::ConvPath::Auto => auto_kernel(gpu, quad, c_in, h, w, 0),
+            ops::ConvPath::Quads => quad,
             _ => "general",
         };
         if kernel != "general" {
@@ -142,6 +145,12 @@ fn conv_case(gpu: &Gpu, seed: u64, c_in: u32, c_out: u32, h: u32, w: u32, p: Con
         run(gpu, &ds);
         assert_close(&format!("conv[{kernel}] {c_in}->{c_out} {h}x{w} {p:?} res={with_res}"), &read(gpu, &yt.buffer), &want, 1e-5);
     }
+}
+
+/// The kernel [`ops::ConvPath::Auto`] runs where [`ops::conv_kernel_for`] names `quad`.
+fn auto_kernel(gpu: &Gpu, quad: &'static str, c_in: u32, h: u32, w: u32, x_off: u32) -> &'static str {
+    let octet = gpu.has_int64().then(|| ops::octet_kernel_for(quad, c_in, h, w, x_off)).flatten();
+    octet.unwrap_or(quad)
 }
 
 fn cp(k: u32, stride: u32, pad: u32, dilation: u32, groups: u32, act: Act) -> ConvParams {
@@ -227,9 +236,87 @@ fn row_quad_kernels_pick_the_segment_length_by_row_width() {
         let x = Tensor::new(g.storage("x", (4 * 4 * w * 4) as u64), 0, [4, 4, w]);
         let (oh, ow) = p.out_size(4, w).unwrap();
         let y = Tensor::new(g.storage("y", (8 * oh * ow * 4) as u64), 0, [8, oh, ow]);
-        let ds = ops::conv2d(&g, "m", &x, &cw, None, &y).unwrap();
+        let ds = ops::conv2d_path(&g, "m", &x, &cw, None, &y, ops::ConvPath::Quads).unwrap();
         assert!(ds[0].label.ends_with(want), "width {w} stride {stride} k {k}: {} should end with {want}", ds[0].label);
     }
+}
+
+#[test]
+fn row_octet_kernels_take_rows_of_whole_octets_and_even_segments() {
+    // conv_oct.wgsl where the device has 64-bit shader integers: 3x3 rows of a multiple of 4
+    // output quads with QN 8 or 4, 1x1 planes of a multiple of 8 pixels and 4 channels; the
+    // row-quad kernels elsewhere (20- and 40-wide rows, odd channel counts, unaligned views).
+    let g = gpu();
+    for (c_in, w, stride, k, x_off, want) in [
+        (4u32, 80u32, 1u32, 3u32, 0u32, "conv3x3o8"),
+        (4, 16, 1, 3, 0, "conv3x3o4"),
+        (4, 40, 1, 3, 0, "conv3x3q5"),
+        (4, 20, 1, 3, 0, "conv3x3q5"),
+        (4, 320, 2, 3, 0, "conv3x3s2o8"),
+        (4, 80, 2, 3, 0, "conv3x3s2q5"),
+        (4, 20, 1, 1, 0, "conv1x1o8"),
+        (6, 20, 1, 1, 0, "conv1x1q8"),
+        (4, 20, 1, 1, 4, "conv1x1q8"),
+    ] {
+        let p = cp(k, stride, k / 2, 1, 1, Act::Silu);
+        let cw = ops::upload_conv(&g, "m", &vec![0.0; 8 * c_in as usize * (k * k) as usize], &[0.0; 8], 8, c_in, p).unwrap();
+        let x = Tensor::new(g.storage("x", ((c_in * 4 * w + x_off) * 4) as u64), x_off, [c_in, 4, w]);
+        let (oh, ow) = p.out_size(4, w).unwrap();
+        let y = Tensor::new(g.storage("y", (8 * oh * ow * 4) as u64), 0, [8, oh, ow]);
+        let ds = ops::conv2d(&g, "m", &x, &cw, None, &y).unwrap();
+        if g.has_int64() {
+            assert!(ds[0].label.ends_with(want), "c_in {c_in} width {w} stride {stride} k {k} x_off {x_off}: {} should end with {want}", ds[0].label);
+        } else {
+            // without 64-bit integers (TAPVISION_NO_INT64=1) Auto is the row-quad choice
+            let quads = ops::conv2d_path(&g, "m", &x, &cw, None, &y, ops::ConvPath::Quads).unwrap();
+            assert_eq!(ds[0].label, quads[0].label);
+        }
+    }
+}
+
+#[test]
+fn row_octet_kernels_match_the_reference() {
+    // conv_oct.wgsl (conv_case checks Auto, Quads, Tiled and General): 8 and 16 channels per
+    // invocation, QN 8 with a partial last segment (12 quads), QN 4, stride 2, residuals,
+    // every activation, 1x1 with c_in a multiple of 4 and partial last runs.
+    let g = gpu();
+    conv_case(&g, 140, 8, 16, 5, 48, cp(3, 1, 1, 1, 1, Act::Silu), true); // 12 quads: 1.5 segments
+    conv_case(&g, 141, 12, 8, 4, 16, cp(3, 1, 1, 1, 1, Act::Sigmoid), false); // QN 4, CB 2
+    conv_case(&g, 142, 6, 20, 7, 32, cp(3, 1, 1, 1, 1, Act::Gelu), true); // 20 channels: a partial group
+    conv_case(&g, 143, 4, 32, 6, 64, cp(3, 2, 1, 1, 1, Act::Silu), true); // stride 2, 64 -> 32
+    conv_case(&g, 144, 5, 12, 3, 96, cp(3, 2, 1, 1, 1, Act::None), false); // stride 2, 96 -> 48
+    conv_case(&g, 145, 16, 32, 5, 8, cp(1, 1, 0, 1, 1, Act::Silu), true); // 40 pixels: 5 quads
+    conv_case(&g, 146, 8, 12, 9, 24, cp(1, 1, 0, 1, 1, Act::Gelu), false); // 54 quads: partial run
+    conv_case(&g, 147, 32, 16, 12, 16, cp(1, 1, 0, 1, 1, Act::None), true);
+}
+
+#[test]
+fn row_octet_kernels_store_quads_into_views_off_the_octet_grid() {
+    // An output (and residual) view whose offset is a multiple of 4 but not of 8 floats: the
+    // octet kernel loads octets and stores quads (OUT8 false); nothing outside the view changes.
+    let g = gpu();
+    let mut rng = Rng::new(33);
+    let (h, w) = (2u32, 4u32); // 8-pixel planes
+    let plane = (h * w) as usize;
+    let x = rng.vec(8 * plane, -1.0, 1.0);
+    let p = cp(1, 1, 0, 1, 1, Act::Silu);
+    let wt = rng.vec(6 * 8, -0.5, 0.5);
+    let bias = rng.vec(6, -0.5, 0.5);
+    let res = rng.vec(6 * plane + 4, -1.0, 1.0);
+    let cw = ops::upload_conv(&g, "off", &wt, &bias, 6, 8, p).unwrap();
+    let xt = Tensor::new(g.storage_init("x", &x), 0, [8, h, w]);
+    let rt = Tensor::new(g.storage_init("r", &res), 4, [6, h, w]);
+    let sentinel = 99.0f32;
+    let ybuf = g.storage_init("y", &vec![sentinel; 6 * plane + 8]);
+    let yt = Tensor::new(ybuf.clone(), 4, [6, h, w]);
+    let ds = ops::conv2d(&g, "off", &xt, &cw, Some(&rt), &yt).unwrap();
+    let want_kernel = auto_kernel(&g, "conv1x1q", 8, h, w, 0);
+    assert!(ds[0].label.contains(want_kernel), "{} should use {want_kernel}", ds[0].label);
+    run(&g, &ds);
+    let (want, _, _) = conv_ref(&x, 8, 2, 4, &wt, &bias, 6, p, Some(&res[4..]));
+    let out = read(&g, &ybuf);
+    assert_close("octet loads, quad stores", &out[4..4 + 6 * plane], &want, 1e-5);
+    assert!(out[..4].iter().chain(&out[4 + 6 * plane..]).all(|&v| v == sentinel), "wrote outside the view");
 }
 
 #[test]
@@ -248,6 +335,7 @@ fn row_quad_kernels_read_and_write_slices_of_one_buffer() {
         let wt = rng.vec(5 * 4 * (k * k) as usize, -0.5, 0.5);
         let bias = rng.vec(5, -0.5, 0.5);
         let cw = ops::upload_conv(&g, "alias", &wt, &bias, 5, 4, p).unwrap();
+        let kernel = auto_kernel(&g, kernel, 4, h, w, 0);
         let ds = ops::conv2d(&g, "alias", &all.channels(0, 4), &cw, Some(&all.channels(4, 5)), &all.channels(9, 5)).unwrap();
         assert!(ds[0].label.contains(kernel), "{} should use {kernel}", ds[0].label);
         run(&g, &ds);

@@ -130,8 +130,14 @@ impl Gpu {
         // Only optional features we know how to use; every kernel keeps a path without them.
         let optional = wgpu::Features::TIMESTAMP_QUERY
             | wgpu::Features::TIMESTAMP_QUERY_INSIDE_ENCODERS
-            | wgpu::Features::SHADER_F16;
-        let features = adapter.features() & optional;
+            | wgpu::Features::SHADER_F16
+            | wgpu::Features::SHADER_INT64;
+        let mut features = adapter.features() & optional;
+        // TAPVISION_NO_INT64=1 runs the kernels a device without 64-bit shader integers runs
+        // (the row-quad convolutions instead of the row-octet ones): before/after benchmarks.
+        if std::env::var("TAPVISION_NO_INT64").is_ok_and(|v| v == "1") {
+            features.remove(wgpu::Features::SHADER_INT64);
+        }
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("tapvision"),
             required_features: features,
@@ -172,6 +178,11 @@ impl Gpu {
 
     pub fn has_timestamps(&self) -> bool {
         self.features.contains(wgpu::Features::TIMESTAMP_QUERY)
+    }
+
+    /// Whether shaders may use 64-bit integers (the row-octet conv kernels, `conv_oct.wgsl`).
+    pub fn has_int64(&self) -> bool {
+        self.features.contains(wgpu::Features::SHADER_INT64)
     }
 
     fn module(&self, family: &str) -> Result<wgpu::ShaderModule> {

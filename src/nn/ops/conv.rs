@@ -15,6 +15,10 @@ pub struct ConvWeights {
     /// Depthwise kernels up to 8 wide only: `[c][kh][8]` (taps padded to 8), the rows the
     /// row-quad depthwise kernel reads as two vec4 (`dwconv.wgsl`, `dwconv_q`).
     pub(crate) dw_rows: Option<wgpu::Buffer>,
+    /// Dense 1x1 and 3x3 kernels only: `[ceil(c_out/4CB)][c_in][kh][kw][4 CB]` with CB =
+    /// [`blocks_per_invocation`], the channel groups the row-octet kernels (`conv_oct.wgsl`)
+    /// read one tap of as CB / 2 octets.
+    pub(crate) grouped: Option<wgpu::Buffer>,
 }
 
 /// Upload OIHW weights `w` `[c_out, c_in/groups, kh, kw]` (BatchNorm already folded) and bias `b`.
@@ -64,6 +68,20 @@ pub fn upload_conv(gpu: &Gpu, label: &str, w: &[f32], b: &[f32], c_out: u32, c_i
         }
         gpu.storage_init(&format!("{label}.wrows"), &rows)
     });
+    let row_kernel = p.groups == 1 && p.dilation == 1 && p.kh == p.kw && (p.kh == 1 || p.kh == 3);
+    let grouped = row_kernel.then(|| {
+        let g = 4 * blocks_per_invocation(c_out) as usize;
+        let (c_in, n_out) = (c_in as usize, c_out as usize);
+        let mut out = vec![0f32; n_out.div_ceil(g) * g * c_in * k];
+        for co in 0..n_out {
+            for ci in 0..c_in {
+                for kk in 0..k {
+                    out[(((co / g) * c_in + ci) * k + kk) * g + co % g] = w[(co * c_in + ci) * k + kk];
+                }
+            }
+        }
+        gpu.storage_init(&format!("{label}.wg"), &out)
+    });
     Ok(ConvWeights {
         c_out,
         c_in,
@@ -71,6 +89,7 @@ pub fn upload_conv(gpu: &Gpu, label: &str, w: &[f32], b: &[f32], c_out: u32, c_i
         wts: gpu.storage_init(&format!("{label}.w"), &packed),
         bias: gpu.storage_init(&format!("{label}.b"), &bias),
         dw_rows,
+        grouped,
     })
 }
 
@@ -187,10 +206,14 @@ const TILED_PIXELS: u32 = 8;
 /// Which kernel runs a convolution.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ConvPath {
-    /// The fastest kernel for the shape: row-quad 1x1 / 3x3 (`conv_quad.wgsl`) where the
-    /// width is a multiple of 4, register-tiled 1x1 / 3x3 (`conv_tiled.wgsl`) for other
-    /// widths, depthwise (`dwconv.wgsl`), the general kernel otherwise.
+    /// The fastest kernel for the shape: row-octet 1x1 / 3x3 (`conv_oct.wgsl`) where the
+    /// device has 64-bit shader integers and rows are whole octets, else row-quad
+    /// (`conv_quad.wgsl`) where the width is a multiple of 4, register-tiled 1x1 / 3x3
+    /// (`conv_tiled.wgsl`) for other widths, depthwise (`dwconv.wgsl`), the general kernel
+    /// otherwise.
     Auto,
+    /// Never the row-octet kernels (the path of devices without 64-bit shader integers).
+    Quads,
     /// Never the row-quad kernels (the previous best, for before/after benchmarks and tests).
     Tiled,
     /// Always the general direct kernel (`conv.wgsl`): for tests and before/after benchmarks.
@@ -230,19 +253,44 @@ fn blocks_per_invocation(c_out: u32) -> u32 {
 /// weight vec4 per kernel row, times the segments (the last may be partly past the row end).
 /// Rows of 5 and 10 quads (the P5 and P4 maps at 640) get 5, rows of 12 and more 8. The 1x1
 /// kernel runs over the whole plane and takes 8.
+/// The row-octet kernels (conv_oct.wgsl) take even QN (8 or 4) and count loads in octets: QN / 2
+/// + 2 input octets at stride 1, QN + 1 at stride 2, and 3 CB / 2 weight octets per kernel row.
 fn quads_per_invocation(kernel: &str, row_quads: u32, cb: u32) -> u32 {
+    const ANY: &[u32] = &[8, 5, 4];
+    const EVEN: &[u32] = &[8, 4];
     match kernel {
-        "conv1x1q" => 8,
-        "conv3x3s2q" => fewest_loads_per_row(row_quads, |n| 2 * n + 1 + 3 * cb),
-        _ => fewest_loads_per_row(row_quads, |n| n + 2 + 3 * cb),
+        "conv1x1q" | "conv1x1o" => 8,
+        "conv3x3s2q" => fewest_loads_per_row(row_quads, ANY, |n| 2 * n + 1 + 3 * cb),
+        "conv3x3o" => fewest_loads_per_row(row_quads, EVEN, |n| n / 2 + 2 + 3 * cb / 2),
+        "conv3x3s2o" => fewest_loads_per_row(row_quads, EVEN, |n| n + 1 + 3 * cb / 2),
+        _ => fewest_loads_per_row(row_quads, ANY, |n| n + 2 + 3 * cb),
     }
 }
 
-/// Out of 8, 5 and 4 output quads per invocation (the QN of conv_quad.wgsl and dwconv.wgsl), the
-/// one whose segments load the least over a row of `row_quads` quads, given the loads of one
-/// segment of QN quads per kernel row; ties go to the larger QN.
-fn fewest_loads_per_row(row_quads: u32, segment_loads: impl Fn(u32) -> u32) -> u32 {
-    [8, 5, 4].into_iter().min_by_key(|&n| row_quads.div_ceil(n) * segment_loads(n)).unwrap_or(8)
+/// Out of `choices` of output quads per invocation (the QN of conv_quad.wgsl, conv_oct.wgsl and
+/// dwconv.wgsl), the one whose segments load the least over a row of `row_quads` quads, given
+/// the loads of one segment of QN quads per kernel row; ties go to the first (largest) QN.
+fn fewest_loads_per_row(row_quads: u32, choices: &[u32], segment_loads: impl Fn(u32) -> u32) -> u32 {
+    choices.iter().copied().min_by_key(|&n| row_quads.div_ceil(n) * segment_loads(n)).unwrap_or(8)
+}
+
+/// The row-octet kernel (conv_oct.wgsl) that [`ConvPath::Auto`] runs instead of row-quad
+/// `kernel` (as [`conv_kernel_for`] names it) on a device with 64-bit shader integers, for a
+/// `c_in`-channel `h`x`w` input at element offset `x_off`, if its loads are whole octets: a
+/// 1x1 over a plane of a multiple of 8 pixels and a multiple of 4 channels, a 3x3 over rows of
+/// a multiple of 4 output quads.
+pub fn octet_kernel_for(kernel: &str, c_in: u32, h: u32, w: u32, x_off: u32) -> Option<&'static str> {
+    if x_off % 8 != 0 {
+        return None;
+    }
+    match kernel {
+        "conv1x1q" if (h * w) % 8 == 0 && c_in % 4 == 0 => Some("conv1x1o"),
+        // rows of a multiple of 4 output quads: QN 8 or 4 without waste (the 10-quad rows of
+        // the 40-wide maps ran as fast or faster as quads with QN = 5)
+        "conv3x3q" if w % 16 == 0 => Some("conv3x3o"),
+        "conv3x3s2q" if w % 32 == 0 => Some("conv3x3s2o"),
+        _ => None,
+    }
 }
 
 /// The kernel [`ConvPath::Tiled`] picks (the choice before the row-quad kernels).
@@ -295,31 +343,50 @@ pub fn conv2d_path(
     let bytes = bytes_of(x.len() as u64 + w.wts.size() / 4 + y.len() as u64 * (1 + residual.is_some() as u64));
     let aligned = x.offset % 4 == 0 && y.offset % 4 == 0 && residual.is_none_or(|r| r.offset % 4 == 0);
     let kernel = match path {
-        ConvPath::Auto if aligned => conv_kernel_for(&p, w.c_in, w.c_out, x.h(), x.w()),
-        ConvPath::Auto | ConvPath::Tiled => tiled_kernel_for(&p, w.c_in, w.c_out),
+        ConvPath::Auto | ConvPath::Quads if aligned => conv_kernel_for(&p, w.c_in, w.c_out, x.h(), x.w()),
+        ConvPath::Auto | ConvPath::Quads | ConvPath::Tiled => tiled_kernel_for(&p, w.c_in, w.c_out),
         ConvPath::General => "general",
     };
-    if kernel.ends_with('q') {
+    let octets = match (&w.grouped, path) {
+        (Some(g), ConvPath::Auto) if gpu.has_int64() => octet_kernel_for(kernel, w.c_in, x.h(), x.w(), x.offset).map(|k| (k, g)),
+        _ => None,
+    };
+    let (kernel, family, wts) = match octets {
+        Some((k, g)) => (k, "conv_oct", g),
+        None => (kernel, "conv_quad", &w.wts),
+    };
+    if family == "conv_oct" || kernel.ends_with('q') {
         let cb = blocks_per_invocation(w.c_out);
         let qn = quads_per_invocation(kernel, ow / 4, cb);
-        let segs = if kernel == "conv1x1q" { 1 } else { (ow / 4).div_ceil(qn) };
-        let n_inv = if kernel == "conv1x1q" { (oh * ow / 4).div_ceil(qn) } else { segs * oh };
+        let one = kernel.starts_with("conv1x1");
+        let segs = if one { 1 } else { (ow / 4).div_ceil(qn) };
+        let n_inv = if one { (oh * ow / 4).div_ceil(qn) } else { segs * oh };
+        let n_cb = w.c_out.div_ceil(4 * cb);
         let u = QuadUniform {
             shape: ConvShape::new(x, w, y, (oh, ow)),
             segs,
             n_inv,
             r_off: residual.map_or(0, |r| r.offset),
-            n_cb: w.c_out.div_ceil(4 * cb),
+            n_cb,
         };
+        let mut consts = vec![("ACT", p.act.code() as f64), ("HAS_RES", residual.is_some() as u32 as f64), ("QN", qn as f64), ("CB", cb as f64)];
+        let mut buffers = vec![(1, wts), (2, &w.bias), (3, &x.buffer), (4, res_buf), (5, &y.buffer)];
+        if family == "conv_oct" {
+            // octet stores need octet rows (3x3) or an octet plane (1x1) and aligned offsets
+            let rows_ok = if one { (oh * ow) % 8 == 0 } else { ow % 8 == 0 };
+            let out8 = rows_ok && y.offset % 8 == 0 && residual.is_none_or(|r| r.offset % 8 == 0);
+            consts.push(("OUT8", out8 as u32 as f64));
+            buffers.extend([(6, res_buf), (7, &y.buffer)]);
+        }
         let d = make_dispatch_full(
             gpu,
             format!("{label} {kernel}{qn}"),
-            "conv_quad",
+            family,
             kernel,
-            &[("ACT", p.act.code() as f64), ("HAS_RES", residual.is_some() as u32 as f64), ("QN", qn as f64), ("CB", cb as f64)],
+            &consts,
             &u,
-            &[(1, &w.wts), (2, &w.bias), (3, &x.buffer), (4, res_buf), (5, &y.buffer)],
-            [(n_inv * w.c_out.div_ceil(4 * cb)).div_ceil(64), 1, 1],
+            &buffers,
+            [(n_inv * n_cb).div_ceil(64), 1, 1],
             2 * macs,
             bytes,
         )?;
@@ -332,7 +399,7 @@ pub fn conv2d_path(
         let hq = p.pad.div_ceil(4);
         let row_quads = ow / 4;
         // the segment's quads and halo, and the row's two weight vec4
-        let qn = fewest_loads_per_row(row_quads, |n| n + 2 * hq + 2);
+        let qn = fewest_loads_per_row(row_quads, &[8, 5, 4], |n| n + 2 * hq + 2);
         let segs = row_quads.div_ceil(qn);
         let u = dw_uniform(x, w, residual, y, (oh, ow), segs);
         let consts = [

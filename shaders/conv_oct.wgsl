@@ -1,0 +1,258 @@
+// Row-octet convolutions: the row-quad kernels of conv_quad.wgsl (same work split, same
+// accumulators and epilogue, include/quad_acc.wgsl) with every activation and weight load
+// twice as wide. Needs 64-bit integers in shaders (wgpu's SHADER_INT64); conv_quad.wgsl is
+// the path without them.
+//
+// Why. On lavapipe a storage-buffer load is a loop over the SIMD lanes whose cost is per load
+// and per component, not per byte (docs/kernels.md, fact 1). A `vec4<u64>` is one load of
+// four components that carries 8 floats, where `vec4<f32>` carries 4: the kernels load
+// "octets" (8 consecutive floats: two quads of a row, or 2 blocks of 4 output channels of one
+// weight tap) and split them with `bitcast`, which moves no data (the halves of a u64 are
+// the two f32 bit patterns, little-endian). Per input channel the 3x3 kernel at QN = 8,
+// CB = 4 loads 18 + 18 octets where conv3x3q loads 30 quads + 36 weight vec4.
+// The values are the same f32 bits, so results are identical to conv_quad.wgsl.
+//
+// Layouts (the Rust side checks them): activation rows are octet-aligned (width, plane and
+// view offsets multiples of 8 floats) and QN is even, so a segment's loads start one octet
+// left of it; the weights are `ConvWeights::grouped`, `[c_out / 4CB][c_in][kh*kw][4 CB]`
+// floats, so one tap of one channel group is CB / 2 aligned octets.
+//#include "include/quad_acc"
+
+@group(0) @binding(1) var<storage, read> wts: array<vec4<u64>>;
+@group(0) @binding(3) var<storage, read_write> x: array<vec4<u64>>;
+// The residual and output bindings again (same buffers as bindings 4 and 5), as octets.
+@group(0) @binding(6) var<storage, read_write> res8: array<vec4<u64>>;
+@group(0) @binding(7) var<storage, read_write> y8: array<vec4<u64>>;
+
+// Whether outputs (and residuals) are stored as octets: output rows (3x3) or the plane (1x1)
+// of a multiple of 8 pixels and octet-aligned view offsets; else as quads (store_acc).
+override OUT8: bool = false;
+
+// Two quads: the floats 0..3 and 4..7 of an octet.
+struct Oct {
+    a: vec4<f32>,
+    b: vec4<f32>,
+}
+
+fn unpack_oct(v: vec4<u64>) -> Oct {
+    let lo = vec4<u32>(u32(v.x), u32(v.x >> 32u), u32(v.y), u32(v.y >> 32u));
+    let hi = vec4<u32>(u32(v.z), u32(v.z >> 32u), u32(v.w), u32(v.w >> 32u));
+    return Oct(bitcast<vec4<f32>>(lo), bitcast<vec4<f32>>(hi));
+}
+
+fn pack_oct(a: vec4<f32>, b: vec4<f32>) -> vec4<u64> {
+    let ua = vec4<u64>(bitcast<vec4<u32>>(a));
+    let ub = vec4<u64>(bitcast<vec4<u32>>(b));
+    return vec4<u64>(ua.x | (ua.y << 32u), ua.z | (ua.w << 32u), ub.x | (ub.y << 32u), ub.z | (ub.w << 32u));
+}
+
+// Output octet `o` (counted in octets of the output plane) of channel co, with the epilogue.
+fn store_oct(co: u32, o: u32, a: vec4<f32>, b: vec4<f32>) {
+    if (co >= p.c_out) {
+        return;
+    }
+    let i = co * ((p.oh * p.ow) >> 3u) + o;
+    var ra = apply_act4(a, ACT);
+    var rb = apply_act4(b, ACT);
+    if (HAS_RES) {
+        let r = unpack_oct(res8[(p.r_off >> 3u) + i]);
+        ra += r.a;
+        rb += r.b;
+    }
+    y8[(p.y_off >> 3u) + i] = pack_oct(ra, rb);
+}
+
+fn store_mats(cb: u32, o: u32, m0: mat4x4<f32>, m1: mat4x4<f32>) {
+    store_oct(4u * cb, o, m0[0], m1[0]);
+    store_oct(4u * cb + 1u, o, m0[1], m1[1]);
+    store_oct(4u * cb + 2u, o, m0[2], m1[2]);
+    store_oct(4u * cb + 3u, o, m0[3], m1[3]);
+}
+
+// store_acc with octet stores when OUT8 (q0 and n_valid are then even).
+fn store_acc_oct(m: Acc, cb0: u32, q0: u32, n_valid: u32) {
+    if (!OUT8) {
+        store_acc(m, cb0, q0, n_valid);
+        return;
+    }
+    for (var j = 0u; j < 8u; j++) {
+        if (j % 2u == 0u && j < QN && j < n_valid) {
+            let o = (q0 + j) >> 1u;
+            store_mats(cb0, o, m.a[j], m.a[j + 1u]);
+            store_mats(cb0 + 1u, o, m.b[j], m.b[j + 1u]);
+            if (CB > 2u) {
+                store_mats(cb0 + 2u, o, m.c[j], m.c[j + 1u]);
+                store_mats(cb0 + 3u, o, m.d[j], m.d[j + 1u]);
+            }
+        }
+    }
+}
+
+// The weight vec4 of the CB blocks of one tap (c and d repeat a and b when CB is 2).
+struct Tap {
+    a: vec4<f32>,
+    b: vec4<f32>,
+    c: vec4<f32>,
+    d: vec4<f32>,
+}
+
+// The tap whose weights start at octet i.
+fn load_tap(i: u32) -> Tap {
+    let ab = unpack_oct(wts[i]);
+    if (CB > 2u) {
+        let cd = unpack_oct(wts[i + 1u]);
+        return Tap(ab.a, ab.b, cd.a, cd.b);
+    }
+    return Tap(ab.a, ab.b, ab.a, ab.b);
+}
+
+// One input octet: row base `rb` (in octets), octet column ox, which may be -1 or past the row
+// end (zero padding), as may the whole row (`row_ok` false).
+fn load_oct(rb: u32, row_ok: bool, ox: i32, wo: i32) -> Oct {
+    let ok = row_ok && ox >= 0 && ox < wo;
+    let v = unpack_oct(x[rb + u32(clamp(ox, 0, wo - 1))]);
+    return Oct(select(vec4<f32>(0.0), v.a, ok), select(vec4<f32>(0.0), v.b, ok));
+}
+
+// Four input channels' MACs into one accumulator quad.
+fn mac4(m: mat4x4<f32>, w0: vec4<f32>, w1: vec4<f32>, w2: vec4<f32>, w3: vec4<f32>, v0: vec4<f32>, v1: vec4<f32>, v2: vec4<f32>, v3: vec4<f32>) -> mat4x4<f32> {
+    return mac(mac(mac(mac(m, w0, v0), w1, v1), w2, v2), w3, v3);
+}
+
+// Quad n of the loaded row (two per octet).
+fn quad_of(q: array<Oct, 9>, n: u32) -> vec4<f32> {
+    return select(q[n >> 1u].a, q[n >> 1u].b, (n & 1u) == 1u);
+}
+
+// The 3x3 pad-1 kernels at stride s, as conv3x3_rows of conv_quad.wgsl. The segment's input
+// quads qx0 = s seg QN - 1 .. are quads 1.. of the octets loaded from o0 = s seg QN / 2 - 1:
+// QN / 2 + 2 octets at stride 1, QN + 1 at stride 2 (QN even, so qx0 is odd).
+fn conv3x3_octets(g: u32, s: u32) {
+    if (g >= p.n_inv * p.n_cb) {
+        return;
+    }
+    let r = row_item(g);
+    var m = init_acc(r.cb0);
+    let wo = i32(p.w >> 3u);
+    let octs = (p.h * p.w) >> 3u;
+    let o0 = i32(s * r.seg * (QN >> 1u)) - 1;
+    let n_load = select((QN >> 1u) + 2u, QN + 1u, s == 2u);
+    let tap_step = CB >> 1u; // octets per tap
+    var wi = (r.cb0 / CB) * p.c_in * 9u * tap_step;
+    let c_in = runtime_count(p.c_in, g);
+    let iy0 = i32(s * r.oy) - 1;
+    let ok0 = iy0 >= 0;
+    let ok2 = iy0 + 2 < i32(p.h);
+    let r0 = u32(max(iy0, 0)) * u32(wo);
+    let r1 = u32(iy0 + 1) * u32(wo);
+    let r2 = u32(min(iy0 + 2, i32(p.h) - 1)) * u32(wo);
+    for (var ci = 0u; ci < c_in; ci++) {
+        let plane = (p.x_off >> 3u) + ci * octs;
+        var q0: array<Oct, 9>;
+        var q1: array<Oct, 9>;
+        var q2: array<Oct, 9>;
+        for (var k = 0u; k < 9u; k++) {
+            if (k < n_load) {
+                q0[k] = load_oct(plane + r0, ok0, o0 + i32(k), wo);
+                q1[k] = load_oct(plane + r1, true, o0 + i32(k), wo);
+                q2[k] = load_oct(plane + r2, ok2, o0 + i32(k), wo);
+            }
+        }
+        let t00 = load_tap(wi);
+        let t01 = load_tap(wi + tap_step);
+        let t02 = load_tap(wi + 2u * tap_step);
+        let t10 = load_tap(wi + 3u * tap_step);
+        let t11 = load_tap(wi + 4u * tap_step);
+        let t12 = load_tap(wi + 5u * tap_step);
+        let t20 = load_tap(wi + 6u * tap_step);
+        let t21 = load_tap(wi + 7u * tap_step);
+        let t22 = load_tap(wi + 8u * tap_step);
+        for (var j = 0u; j < 8u; j++) {
+            if (j < QN) {
+                let i = s * j + 1u;
+                let a0 = quad_of(q0, i);
+                let b0 = quad_of(q0, i + 1u);
+                let c0 = quad_of(q0, i + 2u);
+                let a1 = quad_of(q1, i);
+                let b1 = quad_of(q1, i + 1u);
+                let c1 = quad_of(q1, i + 2u);
+                let a2 = quad_of(q2, i);
+                let b2 = quad_of(q2, i + 1u);
+                let c2 = quad_of(q2, i + 2u);
+                m.a[j] = taps(taps(taps(m.a[j], Row3(t00.a, t01.a, t02.a), a0, b0, c0, s), Row3(t10.a, t11.a, t12.a), a1, b1, c1, s), Row3(t20.a, t21.a, t22.a), a2, b2, c2, s);
+                m.b[j] = taps(taps(taps(m.b[j], Row3(t00.b, t01.b, t02.b), a0, b0, c0, s), Row3(t10.b, t11.b, t12.b), a1, b1, c1, s), Row3(t20.b, t21.b, t22.b), a2, b2, c2, s);
+                if (CB > 2u) {
+                    m.c[j] = taps(taps(taps(m.c[j], Row3(t00.c, t01.c, t02.c), a0, b0, c0, s), Row3(t10.c, t11.c, t12.c), a1, b1, c1, s), Row3(t20.c, t21.c, t22.c), a2, b2, c2, s);
+                    m.d[j] = taps(taps(taps(m.d[j], Row3(t00.d, t01.d, t02.d), a0, b0, c0, s), Row3(t10.d, t11.d, t12.d), a1, b1, c1, s), Row3(t20.d, t21.d, t22.d), a2, b2, c2, s);
+                }
+            }
+        }
+        wi += 9u * tap_step;
+    }
+    let owq = p.ow >> 2u;
+    store_acc_oct(m, r.cb0, r.oy * owq + r.seg * QN, owq - r.seg * QN);
+}
+
+@compute @workgroup_size(64)
+fn conv3x3o(@builtin(global_invocation_id) gid: vec3<u32>) {
+    conv3x3_octets(gid.x, 1u);
+}
+
+@compute @workgroup_size(64)
+fn conv3x3s2o(@builtin(global_invocation_id) gid: vec3<u32>) {
+    conv3x3_octets(gid.x, 2u);
+}
+
+// 1x1: as conv1x1q, the plane a flat run of octets; per input channel QN / 2 activation
+// octets and CB / 2 weight octets feed 16 CB QN MACs.
+@compute @workgroup_size(64)
+fn conv1x1o(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if (gid.x >= p.n_inv * p.n_cb) {
+        return;
+    }
+    let it = work_item(gid.x);
+    let cb0 = CB * it.y;
+    let quads = (p.h * p.w) >> 2u;
+    let octs = quads >> 1u;
+    let q0 = it.x * QN;
+    var m = init_acc(cb0);
+    // octets past the end of the plane read the last one and are not stored
+    var xi: array<u32, 4>;
+    for (var j = 0u; j < 4u; j++) {
+        if (2u * j < QN) {
+            xi[j] = (p.x_off >> 3u) + min((q0 >> 1u) + j, octs - 1u);
+        }
+    }
+    let tap_step = CB >> 1u;
+    var wi = it.y * p.c_in * tap_step;
+    // four input channels per iteration (c_in is a multiple of 4): each accumulator update
+    // in the loop costs lavapipe a masked blend and a spill round trip, now once per 4 MACs
+    let c4 = runtime_count(p.c_in >> 2u, gid.x);
+    for (var c = 0u; c < c4; c++) {
+        let t0 = load_tap(wi);
+        let t1 = load_tap(wi + tap_step);
+        let t2 = load_tap(wi + 2u * tap_step);
+        let t3 = load_tap(wi + 3u * tap_step);
+        let plane = 4u * c * octs;
+        for (var j = 0u; j < 4u; j++) {
+            if (2u * j < QN) {
+                let v0 = unpack_oct(x[xi[j] + plane]);
+                let v1 = unpack_oct(x[xi[j] + plane + octs]);
+                let v2 = unpack_oct(x[xi[j] + plane + 2u * octs]);
+                let v3 = unpack_oct(x[xi[j] + plane + 3u * octs]);
+                m.a[2u * j] = mac4(m.a[2u * j], t0.a, t1.a, t2.a, t3.a, v0.a, v1.a, v2.a, v3.a);
+                m.a[2u * j + 1u] = mac4(m.a[2u * j + 1u], t0.a, t1.a, t2.a, t3.a, v0.b, v1.b, v2.b, v3.b);
+                m.b[2u * j] = mac4(m.b[2u * j], t0.b, t1.b, t2.b, t3.b, v0.a, v1.a, v2.a, v3.a);
+                m.b[2u * j + 1u] = mac4(m.b[2u * j + 1u], t0.b, t1.b, t2.b, t3.b, v0.b, v1.b, v2.b, v3.b);
+                if (CB > 2u) {
+                    m.c[2u * j] = mac4(m.c[2u * j], t0.c, t1.c, t2.c, t3.c, v0.a, v1.a, v2.a, v3.a);
+                    m.c[2u * j + 1u] = mac4(m.c[2u * j + 1u], t0.c, t1.c, t2.c, t3.c, v0.b, v1.b, v2.b, v3.b);
+                    m.d[2u * j] = mac4(m.d[2u * j], t0.d, t1.d, t2.d, t3.d, v0.a, v1.a, v2.a, v3.a);
+                    m.d[2u * j + 1u] = mac4(m.d[2u * j + 1u], t0.d, t1.d, t2.d, t3.d, v0.b, v1.b, v2.b, v3.b);
+                }
+            }
+        }
+        wi += 4u * tap_step;
+    }
+    store_acc_oct(m, cb0, q0, quads - q0);
+}
