@@ -12,10 +12,13 @@
 // CB = 4 loads 18 + 18 octets where conv3x3q loads 30 quads + 36 weight vec4.
 // The values are the same f32 bits, so results are identical to conv_quad.wgsl.
 //
-// Layouts (the Rust side checks them): activation rows are octet-aligned (width, plane and
-// view offsets multiples of 8 floats) and QN is even, so a segment's loads start one octet
-// left of it; the weights are `ConvWeights::grouped`, `[c_out / 4CB][c_in][kh*kw][4 CB]`
-// floats, so one tap of one channel group is CB / 2 aligned octets.
+// Layouts (the Rust side checks them): the 3x3 kernels take any row of whole quads (a row may
+// start mid-octet) and pick quads by parity; the 1x1 kernel takes planes of whole octets at
+// octet-aligned offsets and a multiple of 4 input channels. Buffers are allocated in whole
+// octets (`Gpu::storage`), so the octet holding a tensor's last quad exists. Outputs are
+// stored as octets where rows and views are octet-aligned and QN is even (OUT8), else as
+// quads. The weights are `ConvWeights::grouped`, `[c_out / 4CB][c_in][kh*kw][4 CB]` floats,
+// so one tap of one channel group is CB / 2 aligned octets.
 //#include "include/quad_acc"
 
 @group(0) @binding(1) var<storage, read> wts: array<vec4<u64>>;
@@ -106,88 +109,82 @@ fn load_tap(i: u32) -> Tap {
     return Tap(ab.a, ab.b, ab.a, ab.b);
 }
 
-// One input octet: row base `rb` (in octets), octet column ox, which may be -1 or past the row
-// end (zero padding), as may the whole row (`row_ok` false).
-fn load_oct(rb: u32, row_ok: bool, ox: i32, wo: i32) -> Oct {
-    let ok = row_ok && ox >= 0 && ox < wo;
-    let v = unpack_oct(x[rb + u32(clamp(ox, 0, wo - 1))]);
-    return Oct(select(vec4<f32>(0.0), v.a, ok), select(vec4<f32>(0.0), v.b, ok));
-}
-
 // Four input channels' MACs into one accumulator quad.
 fn mac4(m: mat4x4<f32>, w0: vec4<f32>, w1: vec4<f32>, w2: vec4<f32>, w3: vec4<f32>, v0: vec4<f32>, v1: vec4<f32>, v2: vec4<f32>, v3: vec4<f32>) -> mat4x4<f32> {
     return mac(mac(mac(mac(m, w0, v0), w1, v1), w2, v2), w3, v3);
 }
 
-// Quad n of the loaded row (two per octet).
-fn quad_of(q: array<Oct, 9>, n: u32) -> vec4<f32> {
-    return select(q[n >> 1u].a, q[n >> 1u].b, (n & 1u) == 1u);
+// Quad n (counted from the segment's first input quad) out of the octets loaded from the octet
+// holding that quad, whose parity `par` says which half it is.
+// (n is a constant after unrolling, so both candidates index the array by constants.)
+fn quad_of(q: array<Oct, 9>, n: u32, par: u32) -> vec4<f32> {
+    let even = select(q[n >> 1u].a, q[n >> 1u].b, (n & 1u) == 1u);
+    let n1 = n + 1u;
+    let odd = select(q[n1 >> 1u].a, q[n1 >> 1u].b, (n1 & 1u) == 1u);
+    return select(even, odd, par == 1u);
 }
 
 // The 3x3 pad-1 kernels at stride s, as conv3x3_rows of conv_quad.wgsl. The segment's input
-// quads qx0 = s seg QN - 1 .. are quads 1.. of the octets loaded from o0 = s seg QN / 2 - 1:
-// QN / 2 + 2 octets at stride 1, QN + 1 at stride 2 (QN even, so qx0 is odd).
+// quads qx0 = s seg QN - 1 .. qx0 + QN + 1 (stride 1) or .. qx0 + 2 QN (stride 2) lie in the
+// octets from the one holding quad qx0; a row may start in the middle of an octet (a 20- or
+// 40-wide plane), so the quads are picked by the parity of qx0's place in the buffer. Quads
+// left of or past the row (and rows above or below the plane) are the zero padding.
 fn conv3x3_octets(g: u32, s: u32) {
     if (g >= p.n_inv * p.n_cb) {
         return;
     }
     let r = row_item(g);
     var m = init_acc(r.cb0);
-    let wo = i32(p.w >> 3u);
-    let octs = (p.h * p.w) >> 3u;
-    let o0 = i32(s * r.seg * (QN >> 1u)) - 1;
-    let n_load = select((QN >> 1u) + 2u, QN + 1u, s == 2u);
+    let wq = i32(p.w >> 2u);
+    let quads = (p.h * p.w) >> 2u;
+    let qx0 = i32(s * r.seg * QN) - 1;
+    let n_quads = select(QN + 2u, 2u * QN + 1u, s == 2u);
+    let n_load = (n_quads + 2u) >> 1u; // octets holding n_quads quads from either half
+    let last = i32(arrayLength(&x)) - 1;
     let tap_step = CB >> 1u; // octets per tap
     var wi = (r.cb0 / CB) * p.c_in * 9u * tap_step;
     let c_in = runtime_count(p.c_in, g);
-    let iy0 = i32(s * r.oy) - 1;
-    let ok0 = iy0 >= 0;
-    let ok2 = iy0 + 2 < i32(p.h);
-    let r0 = u32(max(iy0, 0)) * u32(wo);
-    let r1 = u32(iy0 + 1) * u32(wo);
-    let r2 = u32(min(iy0 + 2, i32(p.h) - 1)) * u32(wo);
     for (var ci = 0u; ci < c_in; ci++) {
-        let plane = (p.x_off >> 3u) + ci * octs;
-        var q0: array<Oct, 9>;
-        var q1: array<Oct, 9>;
-        var q2: array<Oct, 9>;
-        for (var k = 0u; k < 9u; k++) {
-            if (k < n_load) {
-                q0[k] = load_oct(plane + r0, ok0, o0 + i32(k), wo);
-                q1[k] = load_oct(plane + r1, true, o0 + i32(k), wo);
-                q2[k] = load_oct(plane + r2, ok2, o0 + i32(k), wo);
-            }
-        }
-        let t00 = load_tap(wi);
-        let t01 = load_tap(wi + tap_step);
-        let t02 = load_tap(wi + 2u * tap_step);
-        let t10 = load_tap(wi + 3u * tap_step);
-        let t11 = load_tap(wi + 4u * tap_step);
-        let t12 = load_tap(wi + 5u * tap_step);
-        let t20 = load_tap(wi + 6u * tap_step);
-        let t21 = load_tap(wi + 7u * tap_step);
-        let t22 = load_tap(wi + 8u * tap_step);
-        for (var j = 0u; j < 8u; j++) {
-            if (j < QN) {
-                let i = s * j + 1u;
-                let a0 = quad_of(q0, i);
-                let b0 = quad_of(q0, i + 1u);
-                let c0 = quad_of(q0, i + 2u);
-                let a1 = quad_of(q1, i);
-                let b1 = quad_of(q1, i + 1u);
-                let c1 = quad_of(q1, i + 2u);
-                let a2 = quad_of(q2, i);
-                let b2 = quad_of(q2, i + 1u);
-                let c2 = quad_of(q2, i + 2u);
-                m.a[j] = taps(taps(taps(m.a[j], Row3(t00.a, t01.a, t02.a), a0, b0, c0, s), Row3(t10.a, t11.a, t12.a), a1, b1, c1, s), Row3(t20.a, t21.a, t22.a), a2, b2, c2, s);
-                m.b[j] = taps(taps(taps(m.b[j], Row3(t00.b, t01.b, t02.b), a0, b0, c0, s), Row3(t10.b, t11.b, t12.b), a1, b1, c1, s), Row3(t20.b, t21.b, t22.b), a2, b2, c2, s);
-                if (CB > 2u) {
-                    m.c[j] = taps(taps(taps(m.c[j], Row3(t00.c, t01.c, t02.c), a0, b0, c0, s), Row3(t10.c, t11.c, t12.c), a1, b1, c1, s), Row3(t20.c, t21.c, t22.c), a2, b2, c2, s);
-                    m.d[j] = taps(taps(taps(m.d[j], Row3(t00.d, t01.d, t02.d), a0, b0, c0, s), Row3(t10.d, t11.d, t12.d), a1, b1, c1, s), Row3(t20.d, t21.d, t22.d), a2, b2, c2, s);
+        let plane = (p.x_off >> 2u) + ci * quads;
+        for (var ky = 0u; ky < 3u; ky++) {
+            let iy = i32(s * r.oy) + i32(ky) - 1;
+            let row_ok = iy >= 0 && iy < i32(p.h);
+            let a = i32(plane) + clamp(iy, 0, i32(p.h) - 1) * wq + qx0; // buffer quad of n = 0
+            let par = u32(a) & 1u;
+            let o0 = (a - i32(par)) >> 1u;
+            var q: array<Oct, 9>;
+            for (var k = 0u; k < 9u; k++) {
+                if (k < n_load) {
+                    q[k] = unpack_oct(x[u32(clamp(o0 + i32(k), 0, last))]);
                 }
             }
+            var rowq: array<vec4<f32>, 18>;
+            for (var n = 0u; n < 18u; n++) {
+                if (n < n_quads) {
+                    let qx = qx0 + i32(n);
+                    let inside = row_ok && qx >= 0 && qx < wq;
+                    rowq[n] = select(vec4<f32>(0.0), quad_of(q, n, par), inside);
+                }
+            }
+            let t0 = load_tap(wi);
+            let t1 = load_tap(wi + tap_step);
+            let t2 = load_tap(wi + 2u * tap_step);
+            for (var j = 0u; j < 8u; j++) {
+                if (j < QN) {
+                    let i = s * j;
+                    let qa = rowq[i];
+                    let qb = rowq[i + 1u];
+                    let qc = rowq[i + 2u];
+                    m.a[j] = taps(m.a[j], Row3(t0.a, t1.a, t2.a), qa, qb, qc, s);
+                    m.b[j] = taps(m.b[j], Row3(t0.b, t1.b, t2.b), qa, qb, qc, s);
+                    if (CB > 2u) {
+                        m.c[j] = taps(m.c[j], Row3(t0.c, t1.c, t2.c), qa, qb, qc, s);
+                        m.d[j] = taps(m.d[j], Row3(t0.d, t1.d, t2.d), qa, qb, qc, s);
+                    }
+                }
+            }
+            wi += 3u * tap_step;
         }
-        wi += 9u * tap_step;
     }
     let owq = p.ow >> 2u;
     store_acc_oct(m, r.cb0, r.oy * owq + r.seg * QN, owq - r.seg * QN);

@@ -40,8 +40,9 @@ fn run(gpu: &Gpu, ds: &[Dispatch]) {
     gpu.submit_wait(enc).unwrap();
 }
 
-fn read(gpu: &Gpu, buf: &wgpu::Buffer) -> Vec<f32> {
-    gpu.read_f32(buf, 0, (buf.size() / 4) as usize).unwrap()
+/// The first `len` floats of `buf` (buffers are allocated in whole octets, so may be longer).
+fn read(gpu: &Gpu, buf: &wgpu::Buffer, len: usize) -> Vec<f32> {
+    gpu.read_f32(buf, 0, len).unwrap()
 }
 
 /// Max error relative to max(1, |ref|), asserted below `tol`.
@@ -143,7 +144,7 @@ fn conv_case(gpu: &Gpu, seed: u64, c_in: u32, c_out: u32, h: u32, w: u32, p: Con
         let macs = c_out as u64 * (oh * ow) as u64 * (cin_pg * p.kh * p.kw) as u64;
         assert_eq!(ds.iter().map(|d| d.flops).sum::<u64>(), 2 * macs, "flops count");
         run(gpu, &ds);
-        assert_close(&format!("conv[{kernel}] {c_in}->{c_out} {h}x{w} {p:?} res={with_res}"), &read(gpu, &yt.buffer), &want, 1e-5);
+        assert_close(&format!("conv[{kernel}] {c_in}->{c_out} {h}x{w} {p:?} res={with_res}"), &read(gpu, &yt.buffer, want.len()), &want, 1e-5);
     }
 }
 
@@ -243,17 +244,18 @@ fn row_quad_kernels_pick_the_segment_length_by_row_width() {
 
 #[test]
 fn row_octet_kernels_take_rows_of_whole_octets_and_even_segments() {
-    // conv_oct.wgsl where the device has 64-bit shader integers: 3x3 rows of a multiple of 4
-    // output quads with QN 8 or 4, 1x1 planes of a multiple of 8 pixels and 4 channels; the
-    // row-quad kernels elsewhere (20- and 40-wide rows, odd channel counts, unaligned views).
+    // conv_oct.wgsl where the device has 64-bit shader integers: every 3x3 on rows of whole
+    // quads (QN 8, 5 or 4), 1x1 on planes of a multiple of 8 pixels and 4 channels at octet
+    // offsets; the row-quad 1x1 elsewhere (odd channel counts, unaligned views).
     let g = gpu();
     for (c_in, w, stride, k, x_off, want) in [
         (4u32, 80u32, 1u32, 3u32, 0u32, "conv3x3o8"),
         (4, 16, 1, 3, 0, "conv3x3o4"),
-        (4, 40, 1, 3, 0, "conv3x3q5"),
-        (4, 20, 1, 3, 0, "conv3x3q5"),
+        (4, 40, 1, 3, 0, "conv3x3o5"),
+        (4, 20, 1, 3, 0, "conv3x3o5"),
+        (3, 12, 1, 3, 4, "conv3x3o4"),
         (4, 320, 2, 3, 0, "conv3x3s2o8"),
-        (4, 80, 2, 3, 0, "conv3x3s2q5"),
+        (4, 80, 2, 3, 0, "conv3x3s2o5"),
         (4, 20, 1, 1, 0, "conv1x1o8"),
         (6, 20, 1, 1, 0, "conv1x1q8"),
         (4, 20, 1, 1, 4, "conv1x1q8"),
@@ -314,7 +316,7 @@ fn row_octet_kernels_store_quads_into_views_off_the_octet_grid() {
     assert!(ds[0].label.contains(want_kernel), "{} should use {want_kernel}", ds[0].label);
     run(&g, &ds);
     let (want, _, _) = conv_ref(&x, 8, 2, 4, &wt, &bias, 6, p, Some(&res[4..]));
-    let out = read(&g, &ybuf);
+    let out = read(&g, &ybuf, 6 * plane + 8);
     assert_close("octet loads, quad stores", &out[4..4 + 6 * plane], &want, 1e-5);
     assert!(out[..4].iter().chain(&out[4 + 6 * plane..]).all(|&v| v == sentinel), "wrote outside the view");
 }
@@ -340,7 +342,7 @@ fn row_quad_kernels_read_and_write_slices_of_one_buffer() {
         assert!(ds[0].label.contains(kernel), "{} should use {kernel}", ds[0].label);
         run(&g, &ds);
         let (want, _, _) = conv_ref(&init[..4 * plane], 4, 6, 8, &wt, &bias, 5, p, Some(&init[4 * plane..9 * plane]));
-        let out = read(&g, &buf);
+        let out = read(&g, &buf, init.len());
         assert_close(&format!("aliased {kernel}"), &out[9 * plane..], &want, 1e-5);
         assert_eq!(&out[..9 * plane], &init[..9 * plane], "{kernel}: inputs changed");
     }
@@ -421,10 +423,10 @@ fn conv_reads_and_writes_channel_slices_only() {
     let y = Tensor::new(bbuf.clone(), 0, [12, h, w]).channels(3, 6);
     run(&g, &ops::conv2d(&g, "slice", &x, &cw, Some(&r), &y).unwrap());
     let (want, _, _) = conv_ref(&src[2 * plane..7 * plane], 5, 6, 7, &wt, &bias, 6, p, Some(&src[plane..7 * plane]));
-    let out = read(&g, &bbuf);
+    let out = read(&g, &bbuf, 12 * plane);
     assert_close("slice conv", &out[3 * plane..9 * plane], &want, 1e-5);
     assert!(out[..3 * plane].iter().chain(&out[9 * plane..]).all(|&v| v == sentinel), "wrote outside the slice");
-    assert_eq!(read(&g, &a), src, "input buffer changed");
+    assert_eq!(read(&g, &a, src.len()), src, "input buffer changed");
 }
 
 #[test]
@@ -444,7 +446,7 @@ fn conv_with_input_output_and_residual_in_one_buffer() {
     let cw = ops::upload_conv(&g, "alias", &wt, &bias, 4, 4, p).unwrap();
     run(&g, &ops::conv2d(&g, "alias", &all.channels(0, 4), &cw, Some(&all.channels(4, 4)), &all.channels(8, 4)).unwrap());
     let (want, _, _) = conv_ref(&init[..4 * plane], 4, 5, 9, &wt, &bias, 4, p, Some(&init[4 * plane..8 * plane]));
-    let out = read(&g, &buf);
+    let out = read(&g, &buf, init.len());
     assert_close("aliased conv", &out[8 * plane..], &want, 1e-5);
     assert_eq!(&out[..8 * plane], &init[..8 * plane], "inputs changed");
 }
@@ -501,7 +503,7 @@ fn convt_case(seed: u64, ci: usize, co: usize, h: usize, w: usize, kernel: &str)
     let ds = ops::conv_transpose2x2(&g, "proto.up", &xt, &cw, &yt).unwrap();
     assert!(ds[0].label.ends_with(kernel), "{} should use {kernel}", ds[0].label);
     run(&g, &ds);
-    let out = read(&g, &ybuf);
+    let out = read(&g, &ybuf, (co + 2) * plane);
     assert_close(&format!("{kernel} {h}x{w}"), &out[plane..(1 + co) * plane], &want, 1e-5);
     assert!(out[..plane].iter().chain(&out[(1 + co) * plane..]).all(|&v| v == sentinel));
     let bad = Tensor::new(ybuf, 0, [co as u32, oh as u32, ow as u32 + 1]);
@@ -552,7 +554,7 @@ fn maxpool_sppf_and_strided() {
         let xt = Tensor::new(g.storage_init("x", &x), 0, [c as u32, h as u32, w as u32]);
         let yt = Tensor::new(g.storage("y", (want.len() * 4) as u64), 0, [c as u32, oh as u32, ow as u32]);
         run(&g, &ops::maxpool(&g, "sppf.m", &xt, k as u32, s as u32, pad as u32, &yt).unwrap());
-        assert_close(&format!("maxpool k{k} s{s} p{pad} on {h}x{w}"), &read(&g, &yt.buffer), &want, 0.0);
+        assert_close(&format!("maxpool k{k} s{s} p{pad} on {h}x{w}"), &read(&g, &yt.buffer, want.len()), &want, 0.0);
     }
 }
 
@@ -573,7 +575,7 @@ fn sppf_chain_writes_concat_slices() {
         ds.extend(ops::maxpool(&g, "sppf", &cat.channels(i * c as u32, c as u32), 5, 1, 2, &cat.channels((i + 1) * c as u32, c as u32)).unwrap());
     }
     run(&g, &ds);
-    let out = read(&g, &buf);
+    let out = read(&g, &buf, init.len());
     let mut cur = a.clone();
     for i in 1..4 {
         let (want, _, _) = maxpool_ref(&cur, c, h, w, 5, 1, 2);
@@ -605,7 +607,7 @@ fn upsample_copy_case(seed: u64, w: usize, entry: &str) {
     // and a copy of those upsampled channels into channels 5..7 (2 of them: a sub-slice)
     ds.extend(ops::copy(&g, "cp", &catt.channels(3, 2), &catt.channels(5, 2)).unwrap());
     run(&g, &ds);
-    let out = read(&g, &cat);
+    let out = read(&g, &cat, 7 * plane);
     let mut want = vec![0f64; c * plane];
     for ch in 0..c {
         for yy in 0..oh {
@@ -689,7 +691,7 @@ fn head_decode_two_levels_segment_and_detect() {
         }
         run(&g, &ds);
         // boxes are in pixels (up to ~300 here): 1e-5 relative to max(1, |v|)
-        assert_close(&format!("head decode nm={nm}"), &read(&g, &obuf), &want, 1e-5);
+        assert_close(&format!("head decode nm={nm}"), &read(&g, &obuf, want.len()), &want, 1e-5);
     }
 }
 
@@ -786,7 +788,7 @@ fn focal_case(g: &Gpu, seed: u64, c: usize, h: usize, w: usize, with_gamma: bool
     let all = Tensor::new(buf.clone(), 0, [2 * c as u32 + 2, h as u32, w as u32]);
     let ds = ops::focal_next(g, "m.2.m.0", &all.channels(1, c as u32), &fw, &all.channels(1 + c as u32, c as u32)).unwrap();
     run(g, &ds);
-    let out = read(g, &buf);
+    let out = read(g, &buf, init.len());
     assert_close(&format!("focal c={c} {h}x{w} gamma={with_gamma}"), &out[(1 + c) * plane..(1 + 2 * c) * plane], &want, 1e-5);
     assert!(out[(1 + 2 * c) * plane..].iter().all(|&v| v == 0.5), "wrote past the output slice");
     assert_eq!(&out[plane..(1 + c) * plane], &x[..], "input changed");
@@ -897,7 +899,7 @@ fn ema_case(g: &Gpu, seed: u64, c: usize, cg: usize, h: usize, w: usize) {
     let yb = g.storage_init("y", &vec![-5f32; (c + 1) * plane]);
     let yt = Tensor::new(yb.clone(), 0, [c as u32 + 1, h as u32, w as u32]).channels(0, c as u32);
     run(g, &ops::ema(g, "m.21", &xt, &ew, &yt).unwrap());
-    let out = read(g, &yb);
+    let out = read(g, &yb, (c + 1) * plane);
     assert_close(&format!("ema c={c} cg={cg} {h}x{w}"), &out[..c * plane], &want, 1e-5);
     assert!(out[c * plane..].iter().all(|&v| v == -5.0), "wrote past the output slice");
 }
@@ -937,11 +939,11 @@ fn upsample_and_maxpool_rows_wider_than_a_workgroup() {
             x[(ch * h + yy / 2) * w + xx / 2] as f64
         })
         .collect();
-    assert_close("wide upsample", &read(&g, &yt.buffer), &want, 0.0);
+    assert_close("wide upsample", &read(&g, &yt.buffer, want.len()), &want, 0.0);
     let wide = rng.vec(c * 4 * 300, -2.0, 2.0);
     let (want, oh, ow) = maxpool_ref(&wide, c, 4, 300, 5, 1, 2);
     let xt = Tensor::new(g.storage_init("x", &wide), 0, [c as u32, 4, 300]);
     let yt = Tensor::new(g.storage("y", (want.len() * 4) as u64), 0, [c as u32, oh as u32, ow as u32]);
     run(&g, &ops::maxpool(&g, "pool", &xt, 5, 1, 2, &yt).unwrap());
-    assert_close("wide maxpool", &read(&g, &yt.buffer), &want, 0.0);
+    assert_close("wide maxpool", &read(&g, &yt.buffer, want.len()), &want, 0.0);
 }

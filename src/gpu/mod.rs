@@ -245,12 +245,14 @@ impl Gpu {
         Ok(pipeline)
     }
 
-    /// A zeroed storage buffer of `bytes` (rounded up to 4), usable as copy source and target.
+    /// A zeroed storage buffer of `bytes` rounded up to 32 (whole octets: the row-octet conv
+    /// kernels read 8 floats at a time), usable as copy source and target.
     pub fn storage(&self, label: &str, bytes: u64) -> wgpu::Buffer {
-        self.count_alloc(bytes.max(4).div_ceil(4) * 4);
+        let size = bytes.max(4).div_ceil(32) * 32;
+        self.count_alloc(size);
         self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some(label),
-            size: bytes.max(4).div_ceil(4) * 4,
+            size,
             usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         })

@@ -247,48 +247,42 @@ fn blocks_per_invocation(c_out: u32) -> u32 {
     }
 }
 
-/// Output quads per invocation (`QN` of conv_quad.wgsl) for a row-quad kernel over output rows
-/// of `row_quads` quads: the count out of 4, 5 and 8 that loads the least per row, counting
-/// the input quads a segment reads (QN + 2 at stride 1, 2 QN + 1 at stride 2) plus its 3 CB
-/// weight vec4 per kernel row, times the segments (the last may be partly past the row end).
+/// Output quads per invocation (`QN` of conv_quad.wgsl and conv_oct.wgsl) for a row kernel over
+/// output rows of `row_quads` quads: the count out of 8, 5 and 4 that loads the least per row,
+/// counting the input loads of a segment (row-quad: QN + 2 quads at stride 1, 2 QN + 1 at
+/// stride 2; row-octet: (QN + 4) / 2 and QN + 1 octets) plus its weight loads per kernel row
+/// (3 CB vec4, 3 CB / 2 octets), times the segments (the last may be partly past the row end).
 /// Rows of 5 and 10 quads (the P5 and P4 maps at 640) get 5, rows of 12 and more 8. The 1x1
-/// kernel runs over the whole plane and takes 8.
-/// The row-octet kernels (conv_oct.wgsl) take even QN (8 or 4) and count loads in octets: QN / 2
-/// + 2 input octets at stride 1, QN + 1 at stride 2, and 3 CB / 2 weight octets per kernel row.
+/// kernels run over the whole plane and take 8.
 fn quads_per_invocation(kernel: &str, row_quads: u32, cb: u32) -> u32 {
-    const ANY: &[u32] = &[8, 5, 4];
-    const EVEN: &[u32] = &[8, 4];
     match kernel {
         "conv1x1q" | "conv1x1o" => 8,
-        "conv3x3s2q" => fewest_loads_per_row(row_quads, ANY, |n| 2 * n + 1 + 3 * cb),
-        "conv3x3o" => fewest_loads_per_row(row_quads, EVEN, |n| n / 2 + 2 + 3 * cb / 2),
-        "conv3x3s2o" => fewest_loads_per_row(row_quads, EVEN, |n| n + 1 + 3 * cb / 2),
-        _ => fewest_loads_per_row(row_quads, ANY, |n| n + 2 + 3 * cb),
+        "conv3x3s2q" => fewest_loads_per_row(row_quads, |n| 2 * n + 1 + 3 * cb),
+        "conv3x3o" => fewest_loads_per_row(row_quads, |n| (n + 4) / 2 + 3 * cb / 2),
+        "conv3x3s2o" => fewest_loads_per_row(row_quads, |n| n + 1 + 3 * cb / 2),
+        _ => fewest_loads_per_row(row_quads, |n| n + 2 + 3 * cb),
     }
 }
 
-/// Out of `choices` of output quads per invocation (the QN of conv_quad.wgsl, conv_oct.wgsl and
-/// dwconv.wgsl), the one whose segments load the least over a row of `row_quads` quads, given
-/// the loads of one segment of QN quads per kernel row; ties go to the first (largest) QN.
-fn fewest_loads_per_row(row_quads: u32, choices: &[u32], segment_loads: impl Fn(u32) -> u32) -> u32 {
-    choices.iter().copied().min_by_key(|&n| row_quads.div_ceil(n) * segment_loads(n)).unwrap_or(8)
+/// Out of 8, 5 and 4 output quads per invocation (the QN of the row kernels), the one whose
+/// segments load the least over a row of `row_quads` quads, given the loads of one segment of
+/// QN quads per kernel row; ties go to the one computing fewer quads past the row end, then to
+/// the larger QN.
+fn fewest_loads_per_row(row_quads: u32, segment_loads: impl Fn(u32) -> u32) -> u32 {
+    let cost = |n: u32| (row_quads.div_ceil(n) * segment_loads(n), row_quads.div_ceil(n) * n);
+    [8, 5, 4].into_iter().min_by_key(|&n| cost(n)).unwrap_or(8)
 }
 
 /// The row-octet kernel (conv_oct.wgsl) that [`ConvPath::Auto`] runs instead of row-quad
 /// `kernel` (as [`conv_kernel_for`] names it) on a device with 64-bit shader integers, for a
-/// `c_in`-channel `h`x`w` input at element offset `x_off`, if its loads are whole octets: a
-/// 1x1 over a plane of a multiple of 8 pixels and a multiple of 4 channels, a 3x3 over rows of
-/// a multiple of 4 output quads.
+/// `c_in`-channel `h`x`w` input at element offset `x_off`: every 3x3 row-quad case, and a 1x1
+/// over a plane of a multiple of 8 pixels at an octet-aligned offset with a multiple of 4
+/// input channels.
 pub fn octet_kernel_for(kernel: &str, c_in: u32, h: u32, w: u32, x_off: u32) -> Option<&'static str> {
-    if x_off % 8 != 0 {
-        return None;
-    }
     match kernel {
-        "conv1x1q" if (h * w) % 8 == 0 && c_in % 4 == 0 => Some("conv1x1o"),
-        // rows of a multiple of 4 output quads: QN 8 or 4 without waste (the 10-quad rows of
-        // the 40-wide maps ran as fast or faster as quads with QN = 5)
-        "conv3x3q" if w % 16 == 0 => Some("conv3x3o"),
-        "conv3x3s2q" if w % 32 == 0 => Some("conv3x3s2o"),
+        "conv1x1q" if (h * w) % 8 == 0 && c_in % 4 == 0 && x_off % 8 == 0 => Some("conv1x1o"),
+        "conv3x3q" => Some("conv3x3o"),
+        "conv3x3s2q" => Some("conv3x3s2o"),
         _ => None,
     }
 }
@@ -372,8 +366,9 @@ pub fn conv2d_path(
         let mut consts = vec![("ACT", p.act.code() as f64), ("HAS_RES", residual.is_some() as u32 as f64), ("QN", qn as f64), ("CB", cb as f64)];
         let mut buffers = vec![(1, wts), (2, &w.bias), (3, &x.buffer), (4, res_buf), (5, &y.buffer)];
         if family == "conv_oct" {
-            // octet stores need octet rows (3x3) or an octet plane (1x1) and aligned offsets
-            let rows_ok = if one { (oh * ow) % 8 == 0 } else { ow % 8 == 0 };
+            // octet stores need octet rows (3x3) split into even segments, or an octet plane
+            // (1x1), and aligned offsets
+            let rows_ok = if one { (oh * ow) % 8 == 0 } else { ow % 8 == 0 && qn % 2 == 0 };
             let out8 = rows_ok && y.offset % 8 == 0 && residual.is_none_or(|r| r.offset % 8 == 0);
             consts.push(("OUT8", out8 as u32 as f64));
             buffers.extend([(6, res_buf), (7, &y.buffer)]);
@@ -399,7 +394,7 @@ pub fn conv2d_path(
         let hq = p.pad.div_ceil(4);
         let row_quads = ow / 4;
         // the segment's quads and halo, and the row's two weight vec4
-        let qn = fewest_loads_per_row(row_quads, &[8, 5, 4], |n| n + 2 * hq + 2);
+        let qn = fewest_loads_per_row(row_quads, |n| n + 2 * hq + 2);
         let segs = row_quads.div_ceil(qn);
         let u = dw_uniform(x, w, residual, y, (oh, ow), segs);
         let consts = [
