@@ -124,67 +124,102 @@ fn quad_of(q: array<Oct, 9>, n: u32, par: u32) -> vec4<f32> {
     return select(even, odd, par == 1u);
 }
 
-// The 3x3 pad-1 kernels at stride s, as conv3x3_rows of conv_quad.wgsl. The segment's input
-// quads qx0 = s seg QN - 1 .. qx0 + QN + 1 (stride 1) or .. qx0 + 2 QN (stride 2) lie in the
-// octets from the one holding quad qx0; a row may start in the middle of an octet (a 20- or
-// 40-wide plane), so the quads are picked by the parity of qx0's place in the buffer. Quads
-// left of or past the row (and rows above or below the plane) are the zero padding.
+// Where one invocation's segment reads its input rows.
+struct Segment {
+    qx0: i32,     // the first input quad, in row coordinates (-1: the left padding)
+    n_quads: u32, // input quads per row: QN + 2 at stride 1, 2 QN + 1 at stride 2
+    wq: i32,      // quads per input row
+    last: i32,    // the last octet of x
+}
+
+// The n_quads input quads of row iy of the plane starting at buffer quad `plane`, from the
+// octets holding them (a row may start mid-octet: the parity of the first quad's place in the
+// buffer picks the halves); quads left of or past the row, and rows outside the plane, are
+// the zero padding.
+fn load_row(sg: Segment, plane: u32, iy: i32) -> array<vec4<f32>, 18> {
+    let row_ok = iy >= 0 && iy < i32(p.h);
+    let a = i32(plane) + clamp(iy, 0, i32(p.h) - 1) * sg.wq + sg.qx0;
+    let par = u32(a) & 1u;
+    let o0 = (a - i32(par)) >> 1u;
+    let n_load = (sg.n_quads + 2u) >> 1u;
+    var q: array<Oct, 9>;
+    for (var k = 0u; k < 9u; k++) {
+        if (k < n_load) {
+            q[k] = unpack_oct(x[u32(clamp(o0 + i32(k), 0, sg.last))]);
+        }
+    }
+    var row: array<vec4<f32>, 18>;
+    for (var n = 0u; n < 18u; n++) {
+        if (n < sg.n_quads) {
+            let qx = sg.qx0 + i32(n);
+            let inside = row_ok && qx >= 0 && qx < sg.wq;
+            row[n] = select(vec4<f32>(0.0), quad_of(q, n, par), inside);
+        }
+    }
+    return row;
+}
+
+// The three taps (kx = 0, 1, 2) of one kernel row, from octet i.
+struct Taps3 {
+    l: Tap,
+    m: Tap,
+    r: Tap,
+}
+
+fn load_taps3(i: u32) -> Taps3 {
+    let step = CB >> 1u; // octets per tap
+    return Taps3(load_tap(i), load_tap(i + step), load_tap(i + 2u * step));
+}
+
+// One kernel row's MACs for output quad j (input quads s j .. s j + 2 of `row`), all blocks.
+fn row_macs(m: Acc, j: u32, t: Taps3, row: array<vec4<f32>, 18>, s: u32) -> Acc {
+    var o = m;
+    let i = s * j;
+    let qa = row[i];
+    let qb = row[i + 1u];
+    let qc = row[i + 2u];
+    o.a[j] = taps(m.a[j], Row3(t.l.a, t.m.a, t.r.a), qa, qb, qc, s);
+    o.b[j] = taps(m.b[j], Row3(t.l.b, t.m.b, t.r.b), qa, qb, qc, s);
+    if (CB > 2u) {
+        o.c[j] = taps(m.c[j], Row3(t.l.c, t.m.c, t.r.c), qa, qb, qc, s);
+        o.d[j] = taps(m.d[j], Row3(t.l.d, t.m.d, t.r.d), qa, qb, qc, s);
+    }
+    return o;
+}
+
+// The 3x3 pad-1 kernels at stride s: the work split of conv3x3_rows of conv_quad.wgsl, loading
+// octets.
 fn conv3x3_octets(g: u32, s: u32) {
     if (g >= p.n_inv * p.n_cb) {
         return;
     }
     let r = row_item(g);
     var m = init_acc(r.cb0);
-    let wq = i32(p.w >> 2u);
+    let sg = Segment(i32(s * r.seg * QN) - 1, select(QN + 2u, 2u * QN + 1u, s == 2u), i32(p.w >> 2u), i32(arrayLength(&x)) - 1);
     let quads = (p.h * p.w) >> 2u;
-    let qx0 = i32(s * r.seg * QN) - 1;
-    let n_quads = select(QN + 2u, 2u * QN + 1u, s == 2u);
-    let n_load = (n_quads + 2u) >> 1u; // octets holding n_quads quads from either half
-    let last = i32(arrayLength(&x)) - 1;
-    let tap_step = CB >> 1u; // octets per tap
+    let tap_step = CB >> 1u;
     var wi = (r.cb0 / CB) * p.c_in * 9u * tap_step;
+    let iy0 = i32(s * r.oy) - 1;
     let c_in = runtime_count(p.c_in, g);
     for (var ci = 0u; ci < c_in; ci++) {
         let plane = (p.x_off >> 2u) + ci * quads;
-        for (var ky = 0u; ky < 3u; ky++) {
-            let iy = i32(s * r.oy) + i32(ky) - 1;
-            let row_ok = iy >= 0 && iy < i32(p.h);
-            let a = i32(plane) + clamp(iy, 0, i32(p.h) - 1) * wq + qx0; // buffer quad of n = 0
-            let par = u32(a) & 1u;
-            let o0 = (a - i32(par)) >> 1u;
-            var q: array<Oct, 9>;
-            for (var k = 0u; k < 9u; k++) {
-                if (k < n_load) {
-                    q[k] = unpack_oct(x[u32(clamp(o0 + i32(k), 0, last))]);
-                }
+        // All nine taps of the input channel before the accumulators are written back: in a
+        // loop lavapipe writes every accumulator update back through a masked blend and (they
+        // are spilled) a stack round trip, so once per nine MACs beats once per three (one
+        // kernel row per iteration), at the price of holding three rows. Same-run kernels
+        // bench: 1.0-1.35x on the 3x3 layers of yolov8n-seg and rubber, none slower.
+        let r0 = load_row(sg, plane, iy0);
+        let r1 = load_row(sg, plane, iy0 + 1);
+        let r2 = load_row(sg, plane, iy0 + 2);
+        let t0 = load_taps3(wi);
+        let t1 = load_taps3(wi + 3u * tap_step);
+        let t2 = load_taps3(wi + 6u * tap_step);
+        for (var j = 0u; j < 8u; j++) {
+            if (j < QN) {
+                m = row_macs(row_macs(row_macs(m, j, t0, r0, s), j, t1, r1, s), j, t2, r2, s);
             }
-            var rowq: array<vec4<f32>, 18>;
-            for (var n = 0u; n < 18u; n++) {
-                if (n < n_quads) {
-                    let qx = qx0 + i32(n);
-                    let inside = row_ok && qx >= 0 && qx < wq;
-                    rowq[n] = select(vec4<f32>(0.0), quad_of(q, n, par), inside);
-                }
-            }
-            let t0 = load_tap(wi);
-            let t1 = load_tap(wi + tap_step);
-            let t2 = load_tap(wi + 2u * tap_step);
-            for (var j = 0u; j < 8u; j++) {
-                if (j < QN) {
-                    let i = s * j;
-                    let qa = rowq[i];
-                    let qb = rowq[i + 1u];
-                    let qc = rowq[i + 2u];
-                    m.a[j] = taps(m.a[j], Row3(t0.a, t1.a, t2.a), qa, qb, qc, s);
-                    m.b[j] = taps(m.b[j], Row3(t0.b, t1.b, t2.b), qa, qb, qc, s);
-                    if (CB > 2u) {
-                        m.c[j] = taps(m.c[j], Row3(t0.c, t1.c, t2.c), qa, qb, qc, s);
-                        m.d[j] = taps(m.d[j], Row3(t0.d, t1.d, t2.d), qa, qb, qc, s);
-                    }
-                }
-            }
-            wi += 3u * tap_step;
         }
+        wi += 9u * tap_step;
     }
     let owq = p.ow >> 2u;
     store_acc_oct(m, r.cb0, r.oy * owq + r.seg * QN, owq - r.seg * QN);
