@@ -225,19 +225,19 @@ fn conv3x3_octets(g: u32, s: u32) {
     store_acc_oct(m, r.cb0, r.oy * owq + r.seg * QN, owq - r.seg * QN);
 }
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(WG)
 fn conv3x3o(@builtin(global_invocation_id) gid: vec3<u32>) {
     conv3x3_octets(gid.x, 1u);
 }
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(WG)
 fn conv3x3s2o(@builtin(global_invocation_id) gid: vec3<u32>) {
     conv3x3_octets(gid.x, 2u);
 }
 
 // 1x1: as conv1x1q, the plane a flat run of octets; per input channel QN / 2 activation
 // octets and CB / 2 weight octets feed 16 CB QN MACs.
-@compute @workgroup_size(64)
+@compute @workgroup_size(WG)
 fn conv1x1o(@builtin(global_invocation_id) gid: vec3<u32>) {
     if (gid.x >= p.n_inv * p.n_cb) {
         return;

@@ -108,19 +108,19 @@ fn conv3x3_rows(g: u32, s: u32) {
     store_acc(m, r.cb0, r.oy * owq + r.seg * QN, owq - r.seg * QN);
 }
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(WG)
 fn conv3x3q(@builtin(global_invocation_id) gid: vec3<u32>) {
     conv3x3_rows(gid.x, 1u);
 }
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(WG)
 fn conv3x3s2q(@builtin(global_invocation_id) gid: vec3<u32>) {
     conv3x3_rows(gid.x, 2u);
 }
 
 // 1x1: the plane is a flat run of quads; invocation = quads QN i .. QN i + QN - 1 x 8 channels
 // (per input channel QN + 2 loads feed 32 QN MACs).
-@compute @workgroup_size(64)
+@compute @workgroup_size(WG)
 fn conv1x1q(@builtin(global_invocation_id) gid: vec3<u32>) {
     if (gid.x >= p.n_inv * p.n_cb) {
         return;

@@ -28,6 +28,9 @@ override HAS_RES: bool = false;
 // output channels per invocation, 2 or 4 (the upload pads the blocks to a multiple of 4).
 override QN: u32 = 8u;
 override CB: u32 = 2u;
+// Invocations per workgroup (64, 32, 16 or 8), picked per layer so that small layers still
+// give lavapipe's worker threads enough workgroups to share (`workgroup_size_for`).
+override WG: u32 = 64u;
 
 // The input-channel count as a runtime value. Lavapipe specialises a compute shader on the
 // uniform values that decide its top-level loop trip counts and branches (NIR uniform

@@ -247,6 +247,14 @@ fn blocks_per_invocation(c_out: u32) -> u32 {
     }
 }
 
+/// Invocations per workgroup (`WG` of the row kernels) for a dispatch of `invocations`: 64
+/// unless that gives fewer than 16 workgroups, then the largest of 32, 16 and 8 that gives 16
+/// (or 8). Lavapipe runs each workgroup on one worker thread; a 20x20 P5 layer of 128 channels
+/// is 160 invocations, 3 workgroups of 64 for 2 threads.
+fn workgroup_size_for(invocations: u32) -> u32 {
+    [64, 32, 16].into_iter().find(|&wg| invocations.div_ceil(wg) >= 16).unwrap_or(8)
+}
+
 /// Output quads per invocation (`QN` of conv_quad.wgsl and conv_oct.wgsl) for a row kernel over
 /// output rows of `row_quads` quads: the count out of 8, 5 and 4 that loads the least per row,
 /// counting the input loads of a segment (row-quad: QN + 2 quads at stride 1, 2 QN + 1 at
@@ -363,7 +371,15 @@ pub fn conv2d_path(
             r_off: residual.map_or(0, |r| r.offset),
             n_cb,
         };
-        let mut consts = vec![("ACT", p.act.code() as f64), ("HAS_RES", residual.is_some() as u32 as f64), ("QN", qn as f64), ("CB", cb as f64)];
+        let invocations = n_inv * n_cb;
+        let wg = workgroup_size_for(invocations);
+        let mut consts = vec![
+            ("ACT", p.act.code() as f64),
+            ("HAS_RES", residual.is_some() as u32 as f64),
+            ("QN", qn as f64),
+            ("CB", cb as f64),
+            ("WG", wg as f64),
+        ];
         let mut buffers = vec![(1, wts), (2, &w.bias), (3, &x.buffer), (4, res_buf), (5, &y.buffer)];
         if family == "conv_oct" {
             // octet stores need octet rows (3x3) split into even segments, or an octet plane
@@ -381,7 +397,7 @@ pub fn conv2d_path(
             &consts,
             &u,
             &buffers,
-            [(n_inv * n_cb).div_ceil(64), 1, 1],
+            [invocations.div_ceil(wg), 1, 1],
             2 * macs,
             bytes,
         )?;
