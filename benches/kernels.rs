@@ -2,10 +2,11 @@
 //!
 //! `cargo bench --bench kernels` first prints a table (GPU time from timestamp queries when the
 //! adapter has them, else wall time around submit+wait; median of `KERNELS_RUNS` runs, default
-//! 5), with GFLOP/s and GB/s, for the automatically chosen kernel, the tiled choice
-//! (`ConvPath::Tiled`, the kernels before the row-quad ones) and the general direct kernel on
-//! the same shape (before/after in one run), and whole FocalNextBlock / EMA modules;
-//! then runs the criterion benchmarks
+//! 5), with GFLOP/s and GB/s, for the automatically chosen kernel (row-octet where the device
+//! has 64-bit shader integers), the row-quad choice (`ConvPath::Quads`), the tiled choice
+//! (`ConvPath::Tiled`, the kernels before the row ones) and the general direct kernel on the
+//! same shape, the four taking turns run by run (before/after in one run), and whole
+//! FocalNextBlock / EMA modules; then runs the criterion benchmarks
 //! (wall time per dispatch, throughput in FLOP as "elements"). `KERNELS_QUICK=1` prints the table
 //! only; `KERNELS_FILTER=text` keeps the shapes whose name contains `text`; `KERNELS_VERBOSE=1`
 //! prints every timed run.

@@ -78,6 +78,8 @@ struct Report {
     activation_bytes_without_reuse: u64,
     pooled_buffers: usize,
     weight_bytes: u64,
+    /// GPU bytes of the uploaded weights (the kernels' layouts, some weights in two).
+    weight_bytes_uploaded: u64,
     gpu_bytes_allocated: u64,
     buffers_created_during_timed_runs: u64,
 }
@@ -89,6 +91,8 @@ pub fn run(args: Args) -> Result<()> {
     }
     let gpu = Gpu::new()?;
     let mut net = Network::load(&gpu, &args.weights)?;
+    // Everything allocated so far is the uploaded weights, in every layout the kernels read.
+    let weights_uploaded = gpu.allocated().bytes;
     // A fixed pseudo-random image in 0..1 (timing does not depend on the values).
     let n = 3 * h as usize * w as usize;
     let mut seed = 0x9e37_79b9_7f4a_7c15u64;
@@ -175,6 +179,7 @@ pub fn run(args: Args) -> Result<()> {
         activation_bytes_without_reuse: s.plan.bytes_without_reuse,
         pooled_buffers: s.plan.buffers.len(),
         weight_bytes,
+        weight_bytes_uploaded: weights_uploaded,
         gpu_bytes_allocated: after.bytes,
         buffers_created_during_timed_runs: after.buffers - before.buffers,
         layers,
@@ -206,12 +211,13 @@ fn print_text(r: &Report, top: usize) {
         r.runs, r.median_ms, r.min_ms, r.max_ms, r.gflops
     );
     println!(
-        "memory: activations {:.1} MiB in {} pooled buffers ({:.1} MiB without reuse), weights {:.1} MiB, \
-         {:.1} MiB of GPU buffers in all; {} buffers created during the timed runs",
+        "memory: activations {:.1} MiB in {} pooled buffers ({:.1} MiB without reuse), weights {:.1} MiB \
+         ({:.1} MiB uploaded), {:.1} MiB of GPU buffers in all; {} buffers created during the timed runs",
         mib(r.activation_bytes_with_reuse),
         r.pooled_buffers,
         mib(r.activation_bytes_without_reuse),
         mib(r.weight_bytes),
+        mib(r.weight_bytes_uploaded),
         mib(r.gpu_bytes_allocated),
         r.buffers_created_during_timed_runs
     );

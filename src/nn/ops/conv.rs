@@ -15,9 +15,10 @@ pub struct ConvWeights {
     /// Depthwise kernels up to 8 wide only: `[c][kh][8]` (taps padded to 8), the rows the
     /// row-quad depthwise kernel reads as two vec4 (`dwconv.wgsl`, `dwconv_q`).
     pub(crate) dw_rows: Option<wgpu::Buffer>,
-    /// Dense 1x1 and 3x3 kernels only: `[ceil(c_out/4CB)][c_in][kh][kw][4 CB]` with CB =
-    /// [`blocks_per_invocation`], the channel groups the row-octet kernels (`conv_oct.wgsl`)
-    /// read one tap of as CB / 2 octets.
+    /// Dense 1x1 and 3x3 kernels on devices with 64-bit shader integers only:
+    /// `[ceil(c_out/4CB)][c_in][kh][kw][4 CB]` with CB = [`blocks_per_invocation`], the channel
+    /// groups the row-octet kernels (`conv_oct.wgsl`) read one tap of as CB / 2 octets. (The
+    /// packed `wts` stay for the other kernels: widths off the quad grid, `ConvPath::Quads`.)
     pub(crate) grouped: Option<wgpu::Buffer>,
 }
 
@@ -68,7 +69,7 @@ pub fn upload_conv(gpu: &Gpu, label: &str, w: &[f32], b: &[f32], c_out: u32, c_i
         }
         gpu.storage_init(&format!("{label}.wrows"), &rows)
     });
-    let row_kernel = p.groups == 1 && p.dilation == 1 && p.kh == p.kw && (p.kh == 1 || p.kh == 3);
+    let row_kernel = p.groups == 1 && p.dilation == 1 && p.kh == p.kw && (p.kh == 1 || p.kh == 3) && gpu.has_int64();
     let grouped = row_kernel.then(|| {
         let g = 4 * blocks_per_invocation(c_out) as usize;
         let (c_in, n_out) = (c_in as usize, c_out as usize);
