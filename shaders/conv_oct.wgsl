@@ -190,7 +190,7 @@ fn row_macs(m: Acc, j: u32, t: Taps3, row: array<vec4<f32>, 18>, s: u32) -> Acc 
 // The 3x3 pad-1 kernels at stride s: the work split of conv3x3_rows of conv_quad.wgsl, loading
 // octets.
 fn conv3x3_octets(g: u32, s: u32) {
-    if (g >= p.n_inv * p.n_cb) {
+    if (past_end(g)) {
         return;
     }
     let r = row_item(g);
@@ -227,27 +227,22 @@ fn conv3x3_octets(g: u32, s: u32) {
 
 @compute @workgroup_size(WG)
 fn conv3x3o(@builtin(global_invocation_id) gid: vec3<u32>) {
-    conv3x3_octets(gid.x, 1u);
-}
-
-@compute @workgroup_size(WG)
-fn conv3x3s2o(@builtin(global_invocation_id) gid: vec3<u32>) {
-    conv3x3_octets(gid.x, 2u);
+    conv3x3_octets(gid.x, STRIDE);
 }
 
 // 1x1: as conv1x1q, the plane a flat run of octets; per input channel QN / 2 activation
 // octets and CB / 2 weight octets feed 16 CB QN MACs.
 @compute @workgroup_size(WG)
 fn conv1x1o(@builtin(global_invocation_id) gid: vec3<u32>) {
-    if (gid.x >= p.n_inv * p.n_cb) {
+    if (past_end(gid.x)) {
         return;
     }
-    let it = work_item(gid.x);
-    let cb0 = CB * it.y;
+    let it = plane_item(gid.x);
+    let cb0 = it.cb0;
+    let q0 = it.q0;
+    var m = init_acc(cb0);
     let quads = (p.h * p.w) >> 2u;
     let octs = quads >> 1u;
-    let q0 = it.x * QN;
-    var m = init_acc(cb0);
     // octets past the end of the plane read the last one and are not stored
     var xi: array<u32, 4>;
     for (var j = 0u; j < 4u; j++) {
@@ -256,7 +251,7 @@ fn conv1x1o(@builtin(global_invocation_id) gid: vec3<u32>) {
         }
     }
     let tap_step = CB >> 1u;
-    var wi = it.y * p.c_in * tap_step;
+    var wi = (cb0 / CB) * p.c_in * tap_step;
     // four input channels per iteration (c_in is a multiple of 4): each accumulator update
     // in the loop costs lavapipe a masked blend and a spill round trip, now once per 4 MACs
     let c4 = runtime_count(p.c_in >> 2u, gid.x);

@@ -57,9 +57,7 @@ fn row3(i: u32) -> Row3 {
 // segment (QN + 2 at stride 1, 2 QN + 1 at stride 2: a quad of halo on each side) and 3 CB
 // weight vec4.
 fn conv3x3_rows(g: u32, s: u32) {
-    // Invocations past the last item leave at once (this also keeps every branch below
-    // per-invocation, see runtime_count).
-    if (g >= p.n_inv * p.n_cb) {
+    if (past_end(g)) {
         return;
     }
     let r = row_item(g);
@@ -110,34 +108,27 @@ fn conv3x3_rows(g: u32, s: u32) {
 
 @compute @workgroup_size(WG)
 fn conv3x3q(@builtin(global_invocation_id) gid: vec3<u32>) {
-    conv3x3_rows(gid.x, 1u);
-}
-
-@compute @workgroup_size(WG)
-fn conv3x3s2q(@builtin(global_invocation_id) gid: vec3<u32>) {
-    conv3x3_rows(gid.x, 2u);
+    conv3x3_rows(gid.x, STRIDE);
 }
 
 // 1x1: the plane is a flat run of quads; invocation = quads QN i .. QN i + QN - 1 x 8 channels
 // (per input channel QN + 2 loads feed 32 QN MACs).
 @compute @workgroup_size(WG)
 fn conv1x1q(@builtin(global_invocation_id) gid: vec3<u32>) {
-    if (gid.x >= p.n_inv * p.n_cb) {
+    if (past_end(gid.x)) {
         return;
     }
-    let it = work_item(gid.x);
-    let cb0 = CB * it.y;
+    let it = plane_item(gid.x);
     let quads = (p.h * p.w) >> 2u;
-    let q0 = it.x * QN;
-    var m = init_acc(cb0);
+    var m = init_acc(it.cb0);
     // quads past the end of the plane read the last quad and are not stored
     var xi: array<u32, 8>;
     for (var j = 0u; j < 8u; j++) {
         if (j < QN) {
-            xi[j] = (p.x_off >> 2u) + min(q0 + j, quads - 1u);
+            xi[j] = (p.x_off >> 2u) + min(it.q0 + j, quads - 1u);
         }
     }
-    var wa = cb0 * p.c_in;
+    var wa = it.cb0 * p.c_in;
     var wb = wa + p.c_in;
     let c_in = runtime_count(p.c_in, gid.x);
     let step = select(0u, p.c_in, CB > 2u);
@@ -160,5 +151,5 @@ fn conv1x1q(@builtin(global_invocation_id) gid: vec3<u32>) {
         wa += 1u;
         wb += 1u;
     }
-    store_acc(m, cb0, q0, quads - q0);
+    store_acc(m, it.cb0, it.q0, quads - it.q0);
 }

@@ -31,6 +31,8 @@ override CB: u32 = 2u;
 // Invocations per workgroup (64, 32, 16 or 8), picked per layer so that small layers still
 // give lavapipe's worker threads enough workgroups to share (`workgroup_size_for`).
 override WG: u32 = 64u;
+// Stride of the 3x3 kernels (1 or 2).
+override STRIDE: u32 = 1u;
 
 // The input-channel count as a runtime value. Lavapipe specialises a compute shader on the
 // uniform values that decide its top-level loop trip counts and branches (NIR uniform
@@ -128,6 +130,24 @@ fn store_acc(m: Acc, cb0: u32, q0: u32, n_valid: u32) {
             }
         }
     }
+}
+
+// Whether invocation g is past the last work item (it leaves at once; this also keeps every
+// branch after it per-invocation, see runtime_count).
+fn past_end(g: u32) -> bool {
+    return g >= p.n_inv * p.n_cb;
+}
+
+// Position of invocation g for the 1x1 kernels: the first output channel block and the first
+// quad of its run of QN quads.
+struct PlaneItem {
+    cb0: u32,
+    q0: u32,
+}
+
+fn plane_item(g: u32) -> PlaneItem {
+    let it = work_item(g);
+    return PlaneItem(CB * it.y, it.x * QN);
 }
 
 // Position of invocation g for the 3x3 kernels: (channel group, output row, segment).

@@ -381,6 +381,15 @@ pub fn conv2d_path(
             ("CB", cb as f64),
             ("WG", wg as f64),
         ];
+        // One 3x3 entry point per family; the stride is a pipeline constant.
+        let entry = match kernel {
+            "conv3x3s2q" => "conv3x3q",
+            "conv3x3s2o" => "conv3x3o",
+            k => k,
+        };
+        if !one {
+            consts.push(("STRIDE", p.stride as f64));
+        }
         let mut buffers = vec![(1, wts), (2, &w.bias), (3, &x.buffer), (4, res_buf), (5, &y.buffer)];
         if family == "conv_oct" {
             // octet stores need octet rows (3x3) split into even segments, or an octet plane
@@ -394,7 +403,7 @@ pub fn conv2d_path(
             gpu,
             format!("{label} {kernel}{qn}"),
             family,
-            kernel,
+            entry,
             &consts,
             &u,
             &buffers,
