@@ -249,7 +249,8 @@ fn row_octet_kernels_take_rows_of_whole_octets_and_even_segments() {
     // offsets; the row-quad 1x1 elsewhere (odd channel counts, unaligned views).
     let g = gpu();
     for (c_in, w, stride, k, x_off, want) in [
-        (4u32, 80u32, 1u32, 3u32, 0u32, "conv3x3o8"),
+        (4u32, 160u32, 1u32, 3u32, 0u32, "conv3x3o8"),
+        (4, 80, 1, 3, 0, "conv3x3o5"),
         (4, 16, 1, 3, 0, "conv3x3o4"),
         (4, 40, 1, 3, 0, "conv3x3o5"),
         (4, 20, 1, 3, 0, "conv3x3o5"),

@@ -260,18 +260,26 @@ fn workgroup_size_for(invocations: u32) -> u32 {
 /// output rows of `row_quads` quads: the count out of 8, 5 and 4 that loads the least per row,
 /// counting the input loads of a segment (row-quad: QN + 2 quads at stride 1, 2 QN + 1 at
 /// stride 2; row-octet: (QN + 4) / 2 and QN + 1 octets) plus its weight loads per kernel row
-/// (3 CB vec4, 3 CB / 2 octets), times the segments (the last may be partly past the row end).
-/// Rows of 5 and 10 quads (the P5 and P4 maps at 640) get 5, rows of 12 and more 8. The 1x1
-/// kernels run over the whole plane and take 8.
+/// (3 CB vec4, 3 CB / 2 octets), and for the row-octet kernels [`OCTET_QUAD_COST`] per output
+/// quad, times the segments (the last may be partly past the row end). Rows of 5 and 10 quads
+/// (the P5 and P4 maps at 640) get 5, long rows 8; the row-octet kernels also take 5 for the
+/// 20-quad rows of the 80-wide maps. The 1x1 kernels run over the whole plane and take 8.
 fn quads_per_invocation(kernel: &str, row_quads: u32, cb: u32) -> u32 {
     match kernel {
         "conv1x1q" | "conv1x1o" => 8,
         "conv3x3s2q" => fewest_loads_per_row(row_quads, |n| 2 * n + 1 + 3 * cb),
-        "conv3x3o" => fewest_loads_per_row(row_quads, |n| (n + 4) / 2 + 3 * cb / 2),
-        "conv3x3s2o" => fewest_loads_per_row(row_quads, |n| n + 1 + 3 * cb / 2),
+        "conv3x3o" => fewest_loads_per_row(row_quads, |n| (n + 4) / 2 + 3 * cb / 2 + OCTET_QUAD_COST * n),
+        "conv3x3s2o" => fewest_loads_per_row(row_quads, |n| n + 1 + 3 * cb / 2 + OCTET_QUAD_COST * n),
         _ => fewest_loads_per_row(row_quads, |n| n + 2 + 3 * cb),
     }
 }
+
+/// What the row-octet kernels' QN choice counts for computing one output quad of a segment, in
+/// octet loads: with loads halved the MACs weigh more, and segments past the row end cost
+/// their MACs too. Same-run kernels bench on the 80-wide 3x3 layers (20 quads per row): QN 5
+/// (4 segments, no waste) took 0.92-0.94x the time of QN 8 (3 segments, 4 quads of waste),
+/// which counting loads alone had picked.
+const OCTET_QUAD_COST: u32 = 2;
 
 /// Out of 8, 5 and 4 output quads per invocation (the QN of the row kernels), the one whose
 /// segments load the least over a row of `row_quads` quads, given the loads of one segment of
