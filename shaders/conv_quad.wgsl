@@ -1,5 +1,5 @@
 // Row-quad convolutions: 1x1 stride 1 (`conv1x1q`) and 3x3 pad 1 stride 1 / 2 (`conv3x3q`,
-// `conv3x3s2q`), groups == 1, for planes whose width is a multiple of 4 (every YOLOv8 level
+// the stride the pipeline constant STRIDE; labelled conv3x3q / conv3x3s2q), groups == 1, for planes whose width is a multiple of 4 (every YOLOv8 level
 // at 640 and 384; conv_tiled.wgsl covers the other widths). Same fused epilogue as the other
 // conv families: bias, activation, residual after the activation, channel-slice offsets (all
 // multiples of 4 here, which the Rust side checks).

@@ -232,18 +232,25 @@ fn row_quad_kernels_pick_the_segment_length_by_row_width() {
         (320, 2, 3, "conv3x3s2q8"),
         (20, 1, 1, "conv1x1q8"),
     ] {
-        let p = cp(k, stride, k / 2, 1, 1, Act::Silu);
-        let cw = ops::upload_conv(&g, "m", &vec![0.0; 8 * 4 * (k * k) as usize], &[0.0; 8], 8, 4, p).unwrap();
-        let x = Tensor::new(g.storage("x", (4 * 4 * w * 4) as u64), 0, [4, 4, w]);
-        let (oh, ow) = p.out_size(4, w).unwrap();
-        let y = Tensor::new(g.storage("y", (8 * oh * ow * 4) as u64), 0, [8, oh, ow]);
-        let ds = ops::conv2d_path(&g, "m", &x, &cw, None, &y, ops::ConvPath::Quads).unwrap();
-        assert!(ds[0].label.ends_with(want), "width {w} stride {stride} k {k}: {} should end with {want}", ds[0].label);
+        let label = chosen_kernel(&g, 4, w, stride, k, 0, ops::ConvPath::Quads);
+        assert!(label.ends_with(want), "width {w} stride {stride} k {k}: {label} should end with {want}");
     }
 }
 
+/// The label of the dispatch `path` prepares for a k x k conv (pad k / 2) of a `c_in`-channel
+/// 4 x `w` input at element offset `x_off` into 8 channels.
+fn chosen_kernel(g: &Gpu, c_in: u32, w: u32, stride: u32, k: u32, x_off: u32, path: ops::ConvPath) -> String {
+    let p = cp(k, stride, k / 2, 1, 1, Act::Silu);
+    let cw = ops::upload_conv(g, "m", &vec![0.0; 8 * c_in as usize * (k * k) as usize], &[0.0; 8], 8, c_in, p).unwrap();
+    let x = Tensor::new(g.storage("x", ((c_in * 4 * w + x_off) * 4) as u64), x_off, [c_in, 4, w]);
+    let (oh, ow) = p.out_size(4, w).unwrap();
+    let y = Tensor::new(g.storage("y", (8 * oh * ow * 4) as u64), 0, [8, oh, ow]);
+    let ds = ops::conv2d_path(g, "m", &x, &cw, None, &y, path).unwrap();
+    ds[0].label.clone()
+}
+
 #[test]
-fn row_octet_kernels_take_rows_of_whole_octets_and_even_segments() {
+fn row_octet_kernels_pick_their_shapes_and_segment_lengths() {
     // conv_oct.wgsl where the device has 64-bit shader integers: every 3x3 on rows of whole
     // quads (QN 8, 5 or 4), 1x1 on planes of a multiple of 8 pixels and 4 channels at octet
     // offsets; the row-quad 1x1 elsewhere (odd channel counts, unaligned views).
@@ -261,18 +268,12 @@ fn row_octet_kernels_take_rows_of_whole_octets_and_even_segments() {
         (6, 20, 1, 1, 0, "conv1x1q8"),
         (4, 20, 1, 1, 4, "conv1x1q8"),
     ] {
-        let p = cp(k, stride, k / 2, 1, 1, Act::Silu);
-        let cw = ops::upload_conv(&g, "m", &vec![0.0; 8 * c_in as usize * (k * k) as usize], &[0.0; 8], 8, c_in, p).unwrap();
-        let x = Tensor::new(g.storage("x", ((c_in * 4 * w + x_off) * 4) as u64), x_off, [c_in, 4, w]);
-        let (oh, ow) = p.out_size(4, w).unwrap();
-        let y = Tensor::new(g.storage("y", (8 * oh * ow * 4) as u64), 0, [8, oh, ow]);
-        let ds = ops::conv2d(&g, "m", &x, &cw, None, &y).unwrap();
+        let auto = chosen_kernel(&g, c_in, w, stride, k, x_off, ops::ConvPath::Auto);
         if g.has_int64() {
-            assert!(ds[0].label.ends_with(want), "c_in {c_in} width {w} stride {stride} k {k} x_off {x_off}: {} should end with {want}", ds[0].label);
+            assert!(auto.ends_with(want), "c_in {c_in} width {w} stride {stride} k {k} x_off {x_off}: {auto} should end with {want}");
         } else {
             // without 64-bit integers (TAPVISION_NO_INT64=1) Auto is the row-quad choice
-            let quads = ops::conv2d_path(&g, "m", &x, &cw, None, &y, ops::ConvPath::Quads).unwrap();
-            assert_eq!(ds[0].label, quads[0].label);
+            assert_eq!(auto, chosen_kernel(&g, c_in, w, stride, k, x_off, ops::ConvPath::Quads));
         }
     }
 }

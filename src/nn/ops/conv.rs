@@ -45,17 +45,7 @@ pub fn upload_conv(gpu: &Gpu, label: &str, w: &[f32], b: &[f32], c_out: u32, c_i
     // Blocks of 4 channels, padded to a multiple of 4 blocks: the tiled kernels take 8
     // channels at once, the row-quad kernels 8 or 16.
     let ncob = c_out.div_ceil(16) as usize * 4;
-    let mut packed = vec![0f32; ncob * cin_pg as usize * k * 4];
-    for co in 0..c_out as usize {
-        let (cob, lane) = (co / 4, co % 4);
-        for ci in 0..cin_pg as usize {
-            for kk in 0..k {
-                let src = (co * cin_pg as usize + ci) * k + kk;
-                let dst = ((cob * cin_pg as usize + ci) * k + kk) * 4 + lane;
-                packed[dst] = w[src];
-            }
-        }
-    }
+    let packed = channel_groups(w, c_out, cin_pg, k, 4, ncob * 4);
     let mut bias = vec![0f32; ncob * 4];
     bias[..c_out as usize].copy_from_slice(b);
     let depthwise = p.groups == c_in && p.groups == c_out;
@@ -72,15 +62,7 @@ pub fn upload_conv(gpu: &Gpu, label: &str, w: &[f32], b: &[f32], c_out: u32, c_i
     let row_kernel = p.groups == 1 && p.dilation == 1 && p.kh == p.kw && (p.kh == 1 || p.kh == 3) && gpu.has_int64();
     let grouped = row_kernel.then(|| {
         let g = 4 * blocks_per_invocation(c_out) as usize;
-        let (c_in, n_out) = (c_in as usize, c_out as usize);
-        let mut out = vec![0f32; n_out.div_ceil(g) * g * c_in * k];
-        for co in 0..n_out {
-            for ci in 0..c_in {
-                for kk in 0..k {
-                    out[(((co / g) * c_in + ci) * k + kk) * g + co % g] = w[(co * c_in + ci) * k + kk];
-                }
-            }
-        }
+        let out = channel_groups(w, c_out, c_in, k, g, (c_out as usize).div_ceil(g) * g);
         gpu.storage_init(&format!("{label}.wg"), &out)
     });
     Ok(ConvWeights {
@@ -92,6 +74,23 @@ pub fn upload_conv(gpu: &Gpu, label: &str, w: &[f32], b: &[f32], c_out: u32, c_i
         dw_rows,
         grouped,
     })
+}
+
+/// OIHW weights `w` (`[c_out][cin_pg][k]`, k taps) regrouped as `[c_pad / g][cin_pg][k][g]`:
+/// groups of `g` output channels innermost, zero for the channels from `c_out` up to `c_pad`.
+/// With g = 4 the packed layout of every conv kernel (blocks of 4 channels read as one vec4),
+/// with g = 4 CB the grouped layout of the row-octet kernels.
+fn channel_groups(w: &[f32], c_out: u32, cin_pg: u32, k: usize, g: usize, c_pad: usize) -> Vec<f32> {
+    let cin_pg = cin_pg as usize;
+    let mut out = vec![0f32; c_pad * cin_pg * k];
+    for co in 0..c_out as usize {
+        for ci in 0..cin_pg {
+            for kk in 0..k {
+                out[(((co / g) * cin_pg + ci) * k + kk) * g + co % g] = w[(co * cin_pg + ci) * k + kk];
+            }
+        }
+    }
+    out
 }
 
 /// The first 8 words of the uniform of every dense conv kernel family (`Params` in conv.wgsl,
@@ -207,9 +206,9 @@ const TILED_PIXELS: u32 = 8;
 /// Which kernel runs a convolution.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ConvPath {
-    /// The fastest kernel for the shape: row-octet 1x1 / 3x3 (`conv_oct.wgsl`) where the
-    /// device has 64-bit shader integers and rows are whole octets, else row-quad
-    /// (`conv_quad.wgsl`) where the width is a multiple of 4, register-tiled 1x1 / 3x3
+    /// The fastest kernel for the shape: where the width is a multiple of 4, row-octet 1x1 /
+    /// 3x3 (`conv_oct.wgsl`) on devices with 64-bit shader integers ([`octet_kernel_for`])
+    /// and row-quad (`conv_quad.wgsl`) otherwise; register-tiled 1x1 / 3x3
     /// (`conv_tiled.wgsl`) for other widths, depthwise (`dwconv.wgsl`), the general kernel
     /// otherwise.
     Auto,
@@ -358,8 +357,9 @@ pub fn conv2d_path(
         ConvPath::Auto | ConvPath::Quads | ConvPath::Tiled => tiled_kernel_for(&p, w.c_in, w.c_out),
         ConvPath::General => "general",
     };
+    // `grouped` exists only where the device has 64-bit shader integers
     let octets = match (&w.grouped, path) {
-        (Some(g), ConvPath::Auto) if gpu.has_int64() => octet_kernel_for(kernel, w.c_in, x.h(), x.w(), x.offset).map(|k| (k, g)),
+        (Some(g), ConvPath::Auto) => octet_kernel_for(kernel, w.c_in, x.h(), x.w(), x.offset).map(|k| (k, g)),
         _ => None,
     };
     let (kernel, family, wts) = match octets {
