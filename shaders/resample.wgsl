@@ -1,4 +1,5 @@
 // Data-movement kernels: max-pool (SPPF), nearest-neighbour upsample, and copy into a slice.
+// (The quad kernels at the end: rows of whole quads, flat grids.)
 // One invocation = one output element; these are bandwidth-bound, so the only concern is that
 // consecutive lanes touch consecutive addresses (x is the fastest index). Workgroup size 256 (the
 // fill kernel's). maxpool and upsample use a 3-D grid (x: column, y: row, z: channel) so no
@@ -71,23 +72,79 @@ fn copy(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
 // upsample_nearest by 2 for rows of whole quads (input width a multiple of 4, offsets
 // multiples of 4): one invocation = one input quad, written as 4 output quads. On lavapipe a
 // load or store costs per lane whatever its width (conv_quad.wgsl), so this is 1 load and 4
-// stores where the per-element kernel does 16 of each. Grid: (quad column, row, channel).
+// stores where the per-element kernel does 16 of each. The grid is flat over the input quads
+// of all channels (`groups_1d`): with a (column, row, channel) grid a 20-wide map (5 quads)
+// kept 5 lanes of each 256-lane workgroup alive and took 4 ms for 40x40x256 outputs.
 @group(0) @binding(1) var<storage, read_write> xq: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read_write> yq: array<vec4<f32>>;
 
 @compute @workgroup_size(256)
-fn upsample2x_quad(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let wq = p.w >> 2u;
-    if (gid.x >= wq) {
+fn upsample2x_quad(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = flat(gid, nwg);
+    if (i >= p.n) {
         return;
     }
-    let v = xq[((p.x_off + gid.z * p.h * p.w) >> 2u) + gid.y * wq + gid.x];
+    // row r of the c h input rows (all channels), quad column col
+    let wq = p.w >> 2u;
+    let r = i / wq;
+    let col = i - r * wq;
+    let v = xq[(p.x_off >> 2u) + i];
     let lo = vec4<f32>(v.x, v.x, v.y, v.y);
     let hi = vec4<f32>(v.z, v.z, v.w, v.w);
-    let owq = p.ow >> 2u;
-    let o = ((p.y_off + gid.z * p.oh * p.ow) >> 2u) + 2u * gid.y * owq + 2u * gid.x;
+    // output rows 2 (r mod h) and 2 (r mod h) + 1 of channel r / h start at quad 4 wq r of the
+    // output view (oh = 2h, ow = 2w)
+    let o = (p.y_off >> 2u) + 4u * wq * r + 2u * col;
     yq[o] = lo;
     yq[o + 1u] = hi;
-    yq[o + owq] = lo;
-    yq[o + owq + 1u] = hi;
+    yq[o + 2u * wq] = lo;
+    yq[o + 2u * wq + 1u] = hi;
+}
+
+// maxpool for stride 1, "same" padding (k odd, pad (k - 1) / 2, k <= 9) on rows of whole
+// quads: one invocation = one output quad, from the three input quads around it in each of the
+// k rows (the window of output 4q + m spans 4q + m - pad .. 4q + m + pad, inside quads q - 1 ..
+// q + 1 for pad <= 4). That is 3 k quad loads for 4 outputs where `maxpool` does 4 k k scalar
+// loads (lavapipe pays per load, not per byte). POOL_K is a pipeline constant so the window
+// loops unroll and index the 12 row values by constants. Flat grid over all output quads.
+override POOL_K: u32 = 5u;
+
+fn neg_inf4() -> vec4<f32> {
+    return vec4<f32>(-3.4028235e38);
+}
+
+@compute @workgroup_size(256)
+fn maxpool_quad(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = flat(gid, nwg);
+    if (i >= p.n) {
+        return;
+    }
+    let wq = p.w >> 2u;
+    let r = i / wq; // output row of all channels (oh = h)
+    let col = i - r * wq;
+    let ch = r / p.h;
+    let row = r - ch * p.h;
+    let pad = i32(POOL_K / 2u);
+    let plane = (p.x_off >> 2u) + ch * p.h * wq;
+    var m = neg_inf4();
+    for (var t = 0u; t < POOL_K; t++) {
+        let iy = i32(row) + i32(t) - pad;
+        if (iy >= 0 && iy < i32(p.h)) {
+            let base = plane + u32(iy) * wq + col;
+            var v: array<f32, 12>;
+            let left = select(neg_inf4(), xq[max(base, 1u) - 1u], col > 0u);
+            let mid = xq[base];
+            let right = select(neg_inf4(), xq[min(base + 1u, arrayLength(&xq) - 1u)], col + 1u < wq);
+            v[0] = left.x; v[1] = left.y; v[2] = left.z; v[3] = left.w;
+            v[4] = mid.x; v[5] = mid.y; v[6] = mid.z; v[7] = mid.w;
+            v[8] = right.x; v[9] = right.y; v[10] = right.z; v[11] = right.w;
+            var rm = neg_inf4();
+            for (var k = 0u; k < POOL_K; k++) {
+                // output m's k-th window column is row value 4 + m - pad + k
+                let j = 4u + k - POOL_K / 2u;
+                rm = max(rm, vec4<f32>(v[j], v[j + 1u], v[j + 2u], v[j + 3u]));
+            }
+            m = max(m, rm);
+        }
+    }
+    yq[(p.y_off >> 2u) + i] = m;
 }

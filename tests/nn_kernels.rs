@@ -549,23 +549,41 @@ fn maxpool_ref(x: &[f32], c: usize, h: usize, w: usize, k: usize, s: usize, pad:
 fn maxpool_sppf_and_strided() {
     let g = gpu();
     let mut rng = Rng::new(50);
-    for &(c, h, w, k, s, pad) in &[(3usize, 7usize, 9usize, 5usize, 1usize, 2usize), (2, 9, 6, 3, 2, 1), (2, 2, 3, 5, 1, 2)] {
+    // (c, h, w, k, stride, pad, kernel): the per-element kernel, and the quad kernel for
+    // "same" stride-1 pools on rows of whole quads (k up to 9, windows wider than the row)
+    for &(c, h, w, k, s, pad, entry) in &[
+        (3usize, 7usize, 9usize, 5usize, 1usize, 2usize, "maxpool5"),
+        (2, 9, 6, 3, 2, 1, "maxpool3"),
+        (2, 2, 3, 5, 1, 2, "maxpool5"),
+        (3, 7, 12, 5, 1, 2, "maxpool5q"),
+        (2, 5, 8, 3, 1, 1, "maxpool3q"),
+        (2, 6, 4, 9, 1, 4, "maxpool9q"),
+        (1, 3, 20, 7, 1, 3, "maxpool7q"),
+        (2, 4, 8, 5, 1, 1, "maxpool5"),
+    ] {
         // all-negative values: a padded cell treated as 0 instead of -inf would win
         let x = rng.vec(c * h * w, -3.0, -0.1);
         let (want, oh, ow) = maxpool_ref(&x, c, h, w, k, s, pad);
         let xt = Tensor::new(g.storage_init("x", &x), 0, [c as u32, h as u32, w as u32]);
         let yt = Tensor::new(g.storage("y", (want.len() * 4) as u64), 0, [c as u32, oh as u32, ow as u32]);
-        run(&g, &ops::maxpool(&g, "sppf.m", &xt, k as u32, s as u32, pad as u32, &yt).unwrap());
+        let ds = ops::maxpool(&g, "sppf.m", &xt, k as u32, s as u32, pad as u32, &yt).unwrap();
+        assert!(ds[0].label.ends_with(entry), "{} should use {entry}", ds[0].label);
+        run(&g, &ds);
         assert_close(&format!("maxpool k{k} s{s} p{pad} on {h}x{w}"), &read(&g, &yt.buffer, want.len()), &want, 0.0);
     }
 }
 
 #[test]
 fn sppf_chain_writes_concat_slices() {
+    sppf_chain_case(51, 7, "maxpool5"); // per element
+    sppf_chain_case(52, 8, "maxpool5q"); // rows of whole quads, slices at quad offsets
+}
+
+fn sppf_chain_case(seed: u64, w: usize, entry: &str) {
     // SPPF: a -> pool -> pool -> pool, each written into its slice of one concat buffer.
     let g = gpu();
-    let mut rng = Rng::new(51);
-    let (c, h, w) = (3usize, 5usize, 7usize);
+    let mut rng = Rng::new(seed);
+    let (c, h) = (3usize, 5usize);
     let plane = h * w;
     let a = rng.vec(c * plane, -2.0, 2.0);
     let mut init = a.clone();
@@ -576,6 +594,7 @@ fn sppf_chain_writes_concat_slices() {
     for i in 0..3u32 {
         ds.extend(ops::maxpool(&g, "sppf", &cat.channels(i * c as u32, c as u32), 5, 1, 2, &cat.channels((i + 1) * c as u32, c as u32)).unwrap());
     }
+    assert!(ds.iter().all(|d| d.label.ends_with(entry)), "{} should use {entry}", ds[0].label);
     run(&g, &ds);
     let out = read(&g, &buf, init.len());
     let mut cur = a.clone();
@@ -942,10 +961,15 @@ fn upsample_and_maxpool_rows_wider_than_a_workgroup() {
         })
         .collect();
     assert_close("wide upsample", &read(&g, &yt.buffer, want.len()), &want, 0.0);
-    let wide = rng.vec(c * 4 * 300, -2.0, 2.0);
-    let (want, oh, ow) = maxpool_ref(&wide, c, 4, 300, 5, 1, 2);
-    let xt = Tensor::new(g.storage_init("x", &wide), 0, [c as u32, 4, 300]);
-    let yt = Tensor::new(g.storage("y", (want.len() * 4) as u64), 0, [c as u32, oh as u32, ow as u32]);
-    run(&g, &ops::maxpool(&g, "pool", &xt, 5, 1, 2, &yt).unwrap());
-    assert_close("wide maxpool", &read(&g, &yt.buffer, want.len()), &want, 0.0);
+    // 302 columns: the per-element kernel's grid; 300: the quad kernel's flat grid
+    for (w, entry) in [(302usize, "maxpool5"), (300, "maxpool5q")] {
+        let wide = rng.vec(c * 4 * w, -2.0, 2.0);
+        let (want, oh, ow) = maxpool_ref(&wide, c, 4, w, 5, 1, 2);
+        let xt = Tensor::new(g.storage_init("x", &wide), 0, [c as u32, 4, w as u32]);
+        let yt = Tensor::new(g.storage("y", (want.len() * 4) as u64), 0, [c as u32, oh as u32, ow as u32]);
+        let ds = ops::maxpool(&g, "pool", &xt, 5, 1, 2, &yt).unwrap();
+        assert!(ds[0].label.ends_with(entry), "{} should use {entry}", ds[0].label);
+        run(&g, &ds);
+        assert_close(&format!("wide maxpool {w}"), &read(&g, &yt.buffer, want.len()), &want, 0.0);
+    }
 }

@@ -1,5 +1,5 @@
 //! Data-movement ops: max-pool, nearest upsample, copy (`shaders/resample.wgsl`).
-use super::{bytes_of, check_shape, check_view, make_dispatch, model_err};
+use super::{bytes_of, check_shape, check_view, make_dispatch_full, model_err};
 use crate::error::Result;
 use crate::gpu::{groups_1d, Dispatch, Gpu, Tensor};
 
@@ -37,16 +37,32 @@ fn uniform(x: &Tensor, y: &Tensor) -> ResampleUniform {
     }
 }
 
-fn prepare(gpu: &Gpu, label: String, entry: &str, u: ResampleUniform, x: &Tensor, y: &Tensor, flops: u64) -> Result<Vec<Dispatch>> {
+#[allow(clippy::too_many_arguments)]
+fn prepare(
+    gpu: &Gpu,
+    label: String,
+    entry: &str,
+    constants: &[(&str, f64)],
+    u: ResampleUniform,
+    x: &Tensor,
+    y: &Tensor,
+    flops: u64,
+) -> Result<Vec<Dispatch>> {
     let bytes = bytes_of(x.len() as u64 + y.len() as u64);
-    // copy is flat; maxpool and upsample take a (column, row, channel) grid
+    // The copy and the quad kernels are flat over `u.n` items; the per-element maxpool and
+    // upsample take a (column, row, channel) grid.
     let groups = match entry {
-        "copy" => groups_1d(y.len(), 256),
-        "upsample2x_quad" => [(x.w() / 4).div_ceil(256), x.h(), x.c()],
+        "copy" | "upsample2x_quad" | "maxpool_quad" => groups_1d(u.n, 256),
         _ => [y.w().div_ceil(256), y.h(), y.c()],
     };
-    let d = make_dispatch(gpu, label, "resample", entry, &u, &[&x.buffer, &y.buffer], groups, flops, bytes)?;
+    let buffers = [(1, &x.buffer), (2, &y.buffer)];
+    let d = make_dispatch_full(gpu, label, "resample", entry, constants, &u, &buffers, groups, flops, bytes)?;
     Ok(vec![d])
+}
+
+/// Whether both views start on a quad and the rows are whole quads (the quad kernels).
+fn quad_rows(x: &Tensor, y: &Tensor) -> bool {
+    x.w() % 4 == 0 && x.offset % 4 == 0 && y.offset % 4 == 0
 }
 
 /// Max-pool with a `k`×`k` window (PyTorch `MaxPool2d`, padding acts as -inf, floor mode).
@@ -65,7 +81,13 @@ pub fn maxpool(gpu: &Gpu, label: &str, x: &Tensor, k: u32, stride: u32, pad: u32
     u.k = k;
     u.stride = stride;
     u.pad = pad;
-    prepare(gpu, format!("{label} maxpool{k}"), "maxpool", u, x, y, y.len() as u64 * (k * k) as u64)
+    let flops = y.len() as u64 * (k * k) as u64;
+    // SPPF's pools (k 5, stride 1, pad 2) on rows of whole quads: the quad kernel
+    if stride == 1 && k % 2 == 1 && k <= 9 && pad == k / 2 && quad_rows(x, y) {
+        u.n = y.len() / 4;
+        return prepare(gpu, format!("{label} maxpool{k}q"), "maxpool_quad", &[("POOL_K", k as f64)], u, x, y, flops);
+    }
+    prepare(gpu, format!("{label} maxpool{k}"), "maxpool", &[], u, x, y, flops)
 }
 
 /// Nearest-neighbour upsample by an integer `scale` (`nn.Upsample(scale_factor, 'nearest')`).
@@ -77,15 +99,16 @@ pub fn upsample_nearest(gpu: &Gpu, label: &str, x: &Tensor, scale: u32, y: &Tens
     check_shape(label, "output", y, [x.c(), x.h() * scale, x.w() * scale])?;
     let mut u = uniform(x, y);
     u.scale = scale;
-    let quads = scale == 2 && x.w() % 4 == 0 && x.offset % 4 == 0 && y.offset % 4 == 0;
-    let entry = if quads { "upsample2x_quad" } else { "upsample_nearest" };
-    let tag = if quads { "q" } else { "" };
-    prepare(gpu, format!("{label} upsample{scale}x{tag}"), entry, u, x, y, 0)
+    if scale == 2 && quad_rows(x, y) {
+        u.n = x.len() / 4;
+        return prepare(gpu, format!("{label} upsample{scale}xq"), "upsample2x_quad", &[], u, x, y, 0);
+    }
+    prepare(gpu, format!("{label} upsample{scale}x"), "upsample_nearest", &[], u, x, y, 0)
 }
 
 /// Copy `x` into `y` (same shape; either may be a channel slice).
 pub fn copy(gpu: &Gpu, label: &str, x: &Tensor, y: &Tensor) -> Result<Vec<Dispatch>> {
     check_view(label, "input", x)?;
     check_shape(label, "output", y, x.shape)?;
-    prepare(gpu, format!("{label} copy"), "copy", uniform(x, y), x, y, 0)
+    prepare(gpu, format!("{label} copy"), "copy", &[], uniform(x, y), x, y, 0)
 }
