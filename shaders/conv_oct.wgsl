@@ -230,31 +230,25 @@ fn conv3x3o(@builtin(global_invocation_id) gid: vec3<u32>) {
     conv3x3_octets(gid.x, STRIDE);
 }
 
-// 1x1: as conv1x1q, the plane a flat run of octets; per input channel QN / 2 activation
-// octets and CB / 2 weight octets feed 16 CB QN MACs.
-@compute @workgroup_size(WG)
-fn conv1x1o(@builtin(global_invocation_id) gid: vec3<u32>) {
-    if (past_end(gid.x)) {
-        return;
-    }
-    let it = plane_item(gid.x);
-    let cb0 = it.cb0;
-    let q0 = it.q0;
-    var m = init_acc(cb0);
+// The 1x1 work split over the plane, a flat run of octets (as conv1x1q): the accumulators of
+// QN quads from quad it.q0 for the CB channel blocks from it.cb0. Per input channel QN / 2
+// activation octets and CB / 2 weight octets feed 16 CB QN MACs.
+fn plane_macs(g: u32, it: PlaneItem) -> Acc {
+    var m = init_acc(it.cb0);
     let quads = (p.h * p.w) >> 2u;
     let octs = quads >> 1u;
     // octets past the end of the plane read the last one and are not stored
     var xi: array<u32, 4>;
     for (var j = 0u; j < 4u; j++) {
         if (2u * j < QN) {
-            xi[j] = (p.x_off >> 3u) + min((q0 >> 1u) + j, octs - 1u);
+            xi[j] = (p.x_off >> 3u) + min((it.q0 >> 1u) + j, octs - 1u);
         }
     }
     let tap_step = CB >> 1u;
-    var wi = (cb0 / CB) * p.c_in * tap_step;
+    var wi = (it.cb0 / CB) * p.c_in * tap_step;
     // four input channels per iteration (c_in is a multiple of 4): each accumulator update
     // in the loop costs lavapipe a masked blend and a spill round trip, now once per 4 MACs
-    let c4 = runtime_count(p.c_in >> 2u, gid.x);
+    let c4 = runtime_count(p.c_in >> 2u, g);
     for (var c = 0u; c < c4; c++) {
         let t0 = load_tap(wi);
         let t1 = load_tap(wi + tap_step);
@@ -281,5 +275,58 @@ fn conv1x1o(@builtin(global_invocation_id) gid: vec3<u32>) {
         }
         wi += 4u * tap_step;
     }
-    store_acc_oct(m, cb0, q0, quads - q0);
+    return m;
+}
+
+@compute @workgroup_size(WG)
+fn conv1x1o(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if (past_end(gid.x)) {
+        return;
+    }
+    let it = plane_item(gid.x);
+    let m = plane_macs(gid.x, it);
+    store_acc_oct(m, it.cb0, it.q0, ((p.h * p.w) >> 2u) - it.q0);
+}
+
+// ConvTranspose2d k2 s2 p0 (the Proto upsample) as the 1x1 work split. Its weights are read
+// as a 1x1 conv with 16 "channels" per block of 4 output channels, ordered (tap, channel) with
+// tap = 2 ky + kx outer, so at CB = 4 the accumulator blocks a, b, c, d of an invocation are
+// the taps (0,0), (0,1), (1,0), (1,1) of the same 4 output channels, and the epilogue
+// interleaves them into 2x2 output patches: input quad q (row iy, quad column qx) gives output
+// octet qx of rows 2 iy (a, b) and 2 iy + 1 (c, d). Outputs are stored as octets (the Rust
+// side checks the alignment); no activation, no residual.
+fn zip_lo(a: vec4<f32>, b: vec4<f32>) -> vec4<f32> {
+    return vec4<f32>(a.x, b.x, a.y, b.y);
+}
+
+fn zip_hi(a: vec4<f32>, b: vec4<f32>) -> vec4<f32> {
+    return vec4<f32>(a.z, b.z, a.w, b.w);
+}
+
+@compute @workgroup_size(WG)
+fn convt2x2o(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if (past_end(gid.x)) {
+        return;
+    }
+    let it = plane_item(gid.x);
+    let m = plane_macs(gid.x, it);
+    let quads = (p.h * p.w) >> 2u;
+    let wq = p.w >> 2u;
+    // block it.cb0 / 4 of 4 output channels (4 taps each): its first channel is it.cb0
+    let co0 = it.cb0;
+    let octs = (p.oh * p.ow) >> 3u;
+    for (var j = 0u; j < 8u; j++) {
+        let q = it.q0 + j;
+        if (j < QN && q < quads) {
+            let iy = q / wq;
+            let o = (p.y_off >> 3u) + 2u * iy * wq + (q - iy * wq);
+            for (var k = 0u; k < 4u; k++) {
+                if (co0 + k < p.c_out) {
+                    let i = (co0 + k) * octs + o;
+                    y8[i] = pack_oct(zip_lo(m.a[j][k], m.b[j][k]), zip_hi(m.a[j][k], m.b[j][k]));
+                    y8[i + wq] = pack_oct(zip_lo(m.c[j][k], m.d[j][k]), zip_hi(m.c[j][k], m.d[j][k]));
+                }
+            }
+        }
+    }
 }

@@ -3,7 +3,7 @@
 //! dilation 3, channel counts that are not multiples of 4, channel-slice reads and writes
 //! (checking that nothing outside the slice changes), and input/output in one buffer.
 use tapvision::gpu::{Dispatch, Gpu, Tensor};
-use tapvision::nn::ops::{self, Act, ConvParams};
+use tapvision::nn::ops::{self, Act, ConvParams, ConvPath};
 use tapvision::Error;
 
 // ---------- helpers ----------
@@ -476,8 +476,20 @@ fn conv_shape_errors_name_the_op() {
 // ---------- transposed conv ----------
 
 /// ConvTranspose2d k2 s2 into channels 1..=co of a (co + 2)-channel buffer, against the reference;
-/// `kernel` is the entry point that must run.
+/// `kernel` is the entry point that must run on `path`.
 fn convt_case(seed: u64, ci: usize, co: usize, h: usize, w: usize, kernel: &str) {
+    convt_case_on(seed, ci, co, h, w, ConvPath::Auto, kernel);
+}
+
+/// [`convt_case`] for a shape the row-octet kernel takes: `convt2x2o` on the automatic path
+/// where the device has 64-bit shader integers, and `convt2x2q` on the row-quad path.
+fn convt_octet_case(seed: u64, ci: usize, co: usize, h: usize, w: usize) {
+    let auto = if gpu().has_int64() { "convt2x2o" } else { "convt2x2q" };
+    convt_case_on(seed, ci, co, h, w, ConvPath::Auto, auto);
+    convt_case_on(seed, ci, co, h, w, ConvPath::Quads, "convt2x2q");
+}
+
+fn convt_case_on(seed: u64, ci: usize, co: usize, h: usize, w: usize, path: ConvPath, kernel: &str) {
     let g = gpu();
     let mut rng = Rng::new(seed);
     let x = rng.vec(ci * h * w, -1.0, 1.0);
@@ -502,7 +514,7 @@ fn convt_case(seed: u64, ci: usize, co: usize, h: usize, w: usize, kernel: &str)
     let sentinel = -77.0f32;
     let ybuf = g.storage_init("y", &vec![sentinel; (co + 2) * plane]);
     let yt = Tensor::new(ybuf.clone(), 0, [co as u32 + 2, oh as u32, ow as u32]).channels(1, co as u32);
-    let ds = ops::conv_transpose2x2(&g, "proto.up", &xt, &cw, &yt).unwrap();
+    let ds = ops::conv_transpose2x2_path(&g, "proto.up", &xt, &cw, &yt, path).unwrap();
     assert!(ds[0].label.ends_with(kernel), "{} should use {kernel}", ds[0].label);
     run(&g, &ds);
     let out = read(&g, &ybuf, (co + 2) * plane);
@@ -517,7 +529,11 @@ fn convt2x2_matches_reference_into_a_slice() {
     convt_case(40, 5, 6, 3, 5, "convt2x2"); // width not a multiple of 4: the per-pixel kernel
     convt_case(41, 5, 6, 3, 8, "convt2x2q"); // 6 quads: 3 invocations
     convt_case(42, 9, 7, 5, 12, "convt2x2q"); // 15 quads: the last invocation has one
-    convt_case(43, 16, 8, 20, 20, "convt2x2q"); // several workgroups
+    // row-octet (64-bit integers) and row-quad kernels on the shapes both take
+    convt_octet_case(43, 16, 8, 20, 20); // several workgroups, 50 runs of 8 quads
+    convt_octet_case(44, 12, 6, 4, 12); // 12 quads: a partial run; 6 channels: a partial block
+    convt_octet_case(45, 4, 5, 2, 4); // one run of 8 with 6 quads past the plane
+    convt_octet_case(46, 32, 20, 10, 16); // 40 quads, 5 channel blocks
 }
 
 // ---------- pooling, upsample, copy ----------

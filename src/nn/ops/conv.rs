@@ -97,15 +97,15 @@ fn channel_groups(w: &[f32], c_out: u32, cin_pg: u32, k: usize, g: usize, c_pad:
 /// conv_tiled.wgsl and conv_quad.wgsl): input and output shapes and view offsets.
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct ConvShape {
-    c_in: u32,
-    h: u32,
-    w: u32,
-    x_off: u32,
-    c_out: u32,
-    oh: u32,
-    ow: u32,
-    y_off: u32,
+pub(super) struct ConvShape {
+    pub(super) c_in: u32,
+    pub(super) h: u32,
+    pub(super) w: u32,
+    pub(super) x_off: u32,
+    pub(super) c_out: u32,
+    pub(super) oh: u32,
+    pub(super) ow: u32,
+    pub(super) y_off: u32,
 }
 
 impl ConvShape {
@@ -146,12 +146,12 @@ struct TiledUniform {
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct QuadUniform {
-    shape: ConvShape,
-    segs: u32,
-    n_inv: u32,
-    r_off: u32,
-    n_cb: u32,
+pub(super) struct QuadUniform {
+    pub(super) shape: ConvShape,
+    pub(super) segs: u32,
+    pub(super) n_inv: u32,
+    pub(super) r_off: u32,
+    pub(super) n_cb: u32,
 }
 
 #[repr(C)]
@@ -251,7 +251,7 @@ fn blocks_per_invocation(c_out: u32) -> u32 {
 /// unless that gives fewer than 16 workgroups, then the largest of 32, 16 and 8 that gives 16
 /// (or 8). Lavapipe runs each workgroup on one worker thread; a 20x20 P5 layer of 128 channels
 /// is 160 invocations, 3 workgroups of 64 for 2 threads.
-fn workgroup_size_for(invocations: u32) -> u32 {
+pub(super) fn workgroup_size_for(invocations: u32) -> u32 {
     [64, 32, 16].into_iter().find(|&wg| invocations.div_ceil(wg) >= 16).unwrap_or(8)
 }
 

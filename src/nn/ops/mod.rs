@@ -22,7 +22,7 @@ mod head;
 mod resample;
 
 pub use conv::{conv2d, conv2d_path, conv_kernel_for, octet_kernel_for, upload_conv, ConvPath, ConvWeights};
-pub use convt::{conv_transpose2x2, upload_convt2x2, ConvTWeights};
+pub use convt::{conv_transpose2x2, conv_transpose2x2_path, upload_convt2x2, ConvTWeights};
 pub use ema::{ema, upload_ema, EmaTensors, EmaWeights, EMA_GN_EPS};
 pub use focal::{focal_next, upload_focal, FocalTensors, FocalWeights, FOCAL_LN_EPS};
 pub use head::head_decode;
