@@ -198,11 +198,15 @@ fn conv3x3_octets(g: u32, s: u32) {
     let sg = Segment(i32(s * r.seg * QN) - 1, select(QN + 2u, 2u * QN + 1u, s == 2u), i32(p.w >> 2u), i32(arrayLength(&x)) - 1);
     let quads = (p.h * p.w) >> 2u;
     let tap_step = CB >> 1u;
-    var wi = (r.cb0 / CB) * p.c_in * 9u * tap_step;
+    // Grouped convs (EMA's shared 3x3): the 4 CB output channels of an invocation lie in one
+    // group (the Rust side checks that 4 CB divides cout_pg), which reads input channels
+    // ci0 .. ci0 + cin_pg; dense convs are one group.
+    let ci0 = (4u * r.cb0 / p.cout_pg) * p.cin_pg;
+    var wi = (r.cb0 / CB) * p.cin_pg * 9u * tap_step;
     let iy0 = i32(s * r.oy) - 1;
-    let c_in = runtime_count(p.c_in, g);
+    let c_in = runtime_count(p.cin_pg, g);
     for (var ci = 0u; ci < c_in; ci++) {
-        let plane = (p.x_off >> 2u) + ci * quads;
+        let plane = (p.x_off >> 2u) + (ci0 + ci) * quads;
         // All nine taps of the input channel before the accumulators are written back: in a
         // loop lavapipe writes every accumulator update back through a masked blend and (they
         // are spilled) a stack round trip, so once per nine MACs beats once per three (one

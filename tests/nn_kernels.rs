@@ -112,8 +112,9 @@ fn conv_ref(x: &[f32], c_in: usize, h: usize, w: usize, wt: &[f32], b: &[f32], c
     (y, oh, ow)
 }
 
-/// One conv case: random x, weights, optional residual; x and y as fresh tensors.
-fn conv_case(gpu: &Gpu, seed: u64, c_in: u32, c_out: u32, h: u32, w: u32, p: ConvParams, with_res: bool) {
+/// One conv case: random x, weights, optional residual; x and y as fresh tensors. Returns the
+/// label of the dispatch the automatic path made (it names the kernel).
+fn conv_case(gpu: &Gpu, seed: u64, c_in: u32, c_out: u32, h: u32, w: u32, p: ConvParams, with_res: bool) -> String {
     let mut rng = Rng::new(seed);
     let cin_pg = c_in / p.groups;
     let x = rng.vec((c_in * h * w) as usize, -1.0, 1.0);
@@ -128,6 +129,7 @@ fn conv_case(gpu: &Gpu, seed: u64, c_in: u32, c_out: u32, h: u32, w: u32, p: Con
     let rt = Tensor::new(gpu.storage_init("r", &res), 0, [c_out, oh, ow]);
     // Every path on the same data: the kernel Auto picks (row-octet where the device and shape
     // allow), the row-quad choice, the tiled choice and the general kernel.
+    let mut auto_label = String::new();
     for path in [ops::ConvPath::Auto, ops::ConvPath::Quads, ops::ConvPath::Tiled, ops::ConvPath::General] {
         let yt = Tensor::new(gpu.storage("y", (c_out * oh * ow * 4) as u64), 0, [c_out, oh, ow]);
         let ds = ops::conv2d_path(gpu, "t", &xt, &cw, with_res.then_some(&rt), &yt, path).unwrap();
@@ -144,8 +146,12 @@ fn conv_case(gpu: &Gpu, seed: u64, c_in: u32, c_out: u32, h: u32, w: u32, p: Con
         let macs = c_out as u64 * (oh * ow) as u64 * (cin_pg * p.kh * p.kw) as u64;
         assert_eq!(ds.iter().map(|d| d.flops).sum::<u64>(), 2 * macs, "flops count");
         run(gpu, &ds);
-        assert_close(&format!("conv[{kernel}] {c_in}->{c_out} {h}x{w} {p:?} res={with_res}"), &read(gpu, &yt.buffer, want.len()), &want, 1e-5);
+        assert_close(&format!("conv[{}] {c_in}->{c_out} {h}x{w} {p:?} res={with_res}", ds[0].label), &read(gpu, &yt.buffer, want.len()), &want, 1e-5);
+        if path == ops::ConvPath::Auto {
+            auto_label = ds[0].label.clone();
+        }
     }
+    auto_label
 }
 
 /// The kernel [`ops::ConvPath::Auto`] runs where [`ops::conv_kernel_for`] names `quad`.
@@ -394,6 +400,28 @@ fn conv_grouped_both_paths() {
     let g = gpu();
     conv_case(&g, 15, 8, 8, 7, 5, cp(3, 1, 1, 1, 2, Act::Silu), false); // 4 out channels per group: block path
     conv_case(&g, 16, 9, 6, 7, 5, cp(3, 1, 1, 1, 3, Act::Silu), true); // 2 per group: per-channel path
+}
+
+#[test]
+fn grouped_3x3_on_the_row_octet_kernel() {
+    // EMA's shared 3x3 is a grouped conv; with 64-bit integers the row-octet 3x3 runs it where
+    // 8 or 16 output channels per group make whole channel blocks per invocation (CB 2 or 4),
+    // at stride 1 and 2, with the input channels of each group read from their own offset
+    let g = gpu();
+    let octet = |k: &str| if g.has_int64() { k.to_string() } else { "conv3x3s".to_string() };
+    // (seed, c_in, c_out, h, w, stride, groups, residual, kernel of the automatic path)
+    let cases = [
+        (140u64, 32u32, 32u32, 8u32, 12u32, 1u32, 4u32, false, octet("conv3x3o")), // 8 per group: CB 2
+        (141, 64, 64, 10, 16, 1, 4, true, octet("conv3x3o")), // 16 per group: CB 4
+        (142, 64, 64, 12, 16, 2, 2, false, octet("conv3x3s2o")), // 32 per group, stride 2
+        (143, 16, 32, 6, 8, 1, 2, false, octet("conv3x3o")), // 8 in, 16 out per group
+        (144, 32, 32, 8, 8, 1, 8, false, "conv3x3s".to_string()), // 4 per group: the general kernel
+        (145, 32, 32, 7, 10, 1, 4, false, "conv3x3s".to_string()), // width off the quad grid
+    ];
+    for (seed, c_in, c_out, h, w, s, groups, res, kernel) in cases {
+        let label = conv_case(&g, seed, c_in, c_out, h, w, cp(3, s, 1, 1, groups, Act::None), res);
+        assert!(label.contains(&kernel), "{label} should use {kernel}");
+    }
 }
 
 #[test]

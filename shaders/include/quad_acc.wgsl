@@ -9,6 +9,9 @@ struct Params {
     c_in: u32, h: u32, w: u32, x_off: u32,
     c_out: u32, oh: u32, ow: u32, y_off: u32,
     segs: u32, n_inv: u32, r_off: u32, n_cb: u32,
+    // input and output channels per group (c_in and c_out when dense); only conv3x3o reads
+    // them (EMA's grouped 3x3), the other kernels are dense
+    cin_pg: u32, cout_pg: u32, _p0: u32, _p1: u32,
 }
 
 // Bindings as include/conv_bindings.wgsl; each family declares its own `wts` (binding 1) and

@@ -59,10 +59,14 @@ pub fn upload_conv(gpu: &Gpu, label: &str, w: &[f32], b: &[f32], c_out: u32, c_i
         }
         gpu.storage_init(&format!("{label}.wrows"), &rows)
     });
-    let row_kernel = p.groups == 1 && p.dilation == 1 && p.kh == p.kw && (p.kh == 1 || p.kh == 3) && gpu.has_int64();
-    let grouped = row_kernel.then(|| {
-        let g = 4 * blocks_per_invocation(c_out) as usize;
-        let out = channel_groups(w, c_out, c_in, k, g, (c_out as usize).div_ceil(g) * g);
+    // the row-octet kernels: dense 1x1 and 3x3, and grouped 3x3 (EMA) with whole channel
+    // groups per invocation
+    let dense_row = p.groups == 1 && p.dilation == 1 && p.kh == p.kw && (p.kh == 1 || p.kh == 3);
+    let grouped_row = p.groups > 1 && !depthwise && p.dilation == 1 && p.kh == 3 && p.kw == 3;
+    let row_cb = row_blocks(c_out, p.groups).filter(|_| (dense_row || grouped_row) && gpu.has_int64());
+    let grouped = row_cb.map(|cb| {
+        let g = 4 * cb as usize;
+        let out = channel_groups(w, c_out, cin_pg, k, g, (c_out as usize).div_ceil(g) * g);
         gpu.storage_init(&format!("{label}.wg"), &out)
     });
     Ok(ConvWeights {
@@ -152,6 +156,10 @@ pub(super) struct QuadUniform {
     pub(super) n_inv: u32,
     pub(super) r_off: u32,
     pub(super) n_cb: u32,
+    /// Input and output channels per group (`shape.c_in` and `shape.c_out` when dense).
+    pub(super) cin_pg: u32,
+    pub(super) cout_pg: u32,
+    pub(super) _p: [u32; 2],
 }
 
 #[repr(C)]
@@ -244,6 +252,20 @@ fn blocks_per_invocation(c_out: u32) -> u32 {
         4
     } else {
         2
+    }
+}
+
+/// Blocks of 4 output channels per invocation of the row kernels for a conv of `c_out` channels
+/// in `groups` groups: [`blocks_per_invocation`] when dense; grouped convs (only the row-octet
+/// 3x3 takes them) need the 4 CB channels of an invocation inside one group, so 4 where 16
+/// divides the channels per group, 2 where 8 does, else none.
+fn row_blocks(c_out: u32, groups: u32) -> Option<u32> {
+    let cout_pg = c_out / groups;
+    match groups {
+        1 => Some(blocks_per_invocation(c_out)),
+        _ if cout_pg % 16 == 0 => Some(4),
+        _ if cout_pg % 8 == 0 => Some(2),
+        _ => None,
     }
 }
 
@@ -357,6 +379,18 @@ pub fn conv2d_path(
         ConvPath::Auto | ConvPath::Quads | ConvPath::Tiled => tiled_kernel_for(&p, w.c_in, w.c_out),
         ConvPath::General => "general",
     };
+    // A grouped 3x3 (pad 1, stride 1 or 2) runs the row-octet 3x3 where its weights were
+    // uploaded for it (64-bit integers, whole groups per invocation): the shape choice of its
+    // dense twin.
+    let kernel = match (kernel, &w.grouped, path) {
+        ("general", Some(_), ConvPath::Auto) if p.groups > 1 && aligned => {
+            match conv_kernel_for(&ConvParams { groups: 1, ..p }, w.c_in, w.c_out, x.h(), x.w()) {
+                k @ ("conv3x3q" | "conv3x3s2q") => k,
+                _ => kernel,
+            }
+        }
+        _ => kernel,
+    };
     // `grouped` exists only where the device has 64-bit shader integers
     let octets = match (&w.grouped, path) {
         (Some(g), ConvPath::Auto) => octet_kernel_for(kernel, w.c_in, x.h(), x.w(), x.offset).map(|k| (k, g)),
@@ -367,7 +401,7 @@ pub fn conv2d_path(
         None => (kernel, "conv_quad", &w.wts),
     };
     if family == "conv_oct" || kernel.ends_with('q') {
-        let cb = blocks_per_invocation(w.c_out);
+        let cb = row_blocks(w.c_out, p.groups).unwrap_or(2);
         let qn = quads_per_invocation(kernel, ow / 4, cb);
         let one = kernel.starts_with("conv1x1");
         let segs = if one { 1 } else { (ow / 4).div_ceil(qn) };
@@ -379,6 +413,9 @@ pub fn conv2d_path(
             n_inv,
             r_off: residual.map_or(0, |r| r.offset),
             n_cb,
+            cin_pg,
+            cout_pg,
+            _p: [0; 2],
         };
         let invocations = n_inv * n_cb;
         let wg = workgroup_size_for(invocations);

@@ -93,7 +93,7 @@ pub fn conv_transpose2x2_path(gpu: &Gpu, label: &str, x: &Tensor, w: &ConvTWeigh
         let n_inv = (x.plane() / 4).div_ceil(qn);
         let n_cb = w.c_out.div_ceil(4);
         let shape = ConvShape { c_in: w.c_in, h: x.h(), w: x.w(), x_off: x.offset, c_out: w.c_out, oh: y.h(), ow: y.w(), y_off: y.offset };
-        let u = QuadUniform { shape, segs: 1, n_inv, r_off: 0, n_cb };
+        let u = QuadUniform { shape, segs: 1, n_inv, r_off: 0, n_cb, cin_pg: w.c_in, cout_pg: w.c_out, _p: [0; 2] };
         let wg = workgroup_size_for(n_inv * n_cb);
         let consts = [("QN", qn as f64), ("CB", 4.0), ("WG", wg as f64)];
         let d = make_dispatch_full(
