@@ -138,19 +138,24 @@ fn ema_softmax2(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation
         }
     }
     if (lid == 0u) {
-        var mx = -3.4028235e38;
-        for (var j = 0u; j < p.cg; j++) {
-            mx = max(mx, sm[p.s2_off + k * p.cg + j]);
-        }
-        var tot = 0.0;
-        for (var j = 0u; j < p.cg; j++) {
-            let e = exp(sm[p.s2_off + k * p.cg + j] - mx);
-            sm[p.s2_off + k * p.cg + j] = e;
-            tot += e;
-        }
-        for (var j = 0u; j < p.cg; j++) {
-            sm[p.s2_off + k * p.cg + j] /= tot;
-        }
+        group_softmax(k);
+    }
+}
+
+// In place: the softmax of group k's channel means in sm[s2_off + k cg ..][..cg].
+fn group_softmax(k: u32) {
+    var mx = -3.4028235e38;
+    for (var j = 0u; j < p.cg; j++) {
+        mx = max(mx, sm[p.s2_off + k * p.cg + j]);
+    }
+    var tot = 0.0;
+    for (var j = 0u; j < p.cg; j++) {
+        let e = exp(sm[p.s2_off + k * p.cg + j] - mx);
+        sm[p.s2_off + k * p.cg + j] = e;
+        tot += e;
+    }
+    for (var j = 0u; j < p.cg; j++) {
+        sm[p.s2_off + k * p.cg + j] /= tot;
     }
 }
 
@@ -176,5 +181,154 @@ fn ema_out(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
     for (var j = 0u; j < p.cg; j++) {
         let c = k * p.cg + j;
         y[p.y_off + c * n + pix] = x[p.x_off + c * n + pix] * gate;
+    }
+}
+
+// ---------- the quad variants: h and w multiples of 4, x and y views at quad offsets ----------
+// The same passes on quads (4 pixels of a row as one vec4): lavapipe pays per load, not per byte
+// (conv_quad.wgsl), so each pass loads about a quarter as often. The small buffer's gate rows
+// start on quads because h + w is a multiple of 4 (the Rust side checks the layout).
+@group(0) @binding(2) var<storage, read_write> xq: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read_write> smq: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read_write> x2q: array<vec4<f32>>;
+@group(0) @binding(5) var<storage, read_write> yq: array<vec4<f32>>;
+
+// A quad kernel binds the small buffer only as quads (one binding, one type per entry point):
+// its scalars are components.
+fn sm_get(j: u32) -> f32 {
+    return smq[j >> 2u][j & 3u];
+}
+
+fn sm_set(j: u32, v: f32) {
+    smq[j >> 2u][j & 3u] = v;
+}
+
+// (row, quad column) of quad i of a plane, by the corrected f32 quotient of row_col.
+fn quad_row_col(i: u32) -> vec2<u32> {
+    let wq = p.w >> 2u;
+    var r = u32(f32(i) / f32(wq));
+    if (r * wq > i) {
+        r -= 1u;
+    }
+    if ((r + 1u) * wq <= i) {
+        r += 1u;
+    }
+    return vec2<u32>(r, i - r * wq);
+}
+
+fn sum4(v: vec4<f32>) -> f32 {
+    return (v.x + v.y) + (v.z + v.w);
+}
+
+// gated() for quad i of channel c.
+fn gated_q(c: u32, i: u32) -> vec4<f32> {
+    let hw1 = p.h + p.w;
+    let rc = quad_row_col(i);
+    let gy = sm_get(p.gate_off + c * hw1 + rc.x);
+    let gx = smq[((p.gate_off + c * hw1 + p.h) >> 2u) + rc.y];
+    return xq[((p.x_off + c * p.h * p.w) >> 2u) + i] * gy * gx;
+}
+
+// Directional pools: invocations [0, c h) pool one row each over its w / 4 quads; invocations
+// [c h, c h + c w / 4) pool 4 columns each over h quads and store them as one quad.
+@compute @workgroup_size(64)
+fn ema_pool_q(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    let wq = p.w >> 2u;
+    let hw1 = p.h + p.w;
+    let rows = p.c * p.h;
+    if (i >= rows + p.c * wq) {
+        return;
+    }
+    if (i < rows) {
+        let c = i / p.h;
+        let r = i - c * p.h;
+        let base = ((p.x_off + c * p.h * p.w) >> 2u) + r * wq;
+        var s = vec4<f32>(0.0);
+        for (var q = 0u; q < wq; q++) {
+            s += xq[base + q];
+        }
+        sm_set(p.pool_off + c * hw1 + r, sum4(s) / f32(p.w));
+    } else {
+        let j = i - rows;
+        let c = j / wq;
+        let q = j - c * wq;
+        let base = ((p.x_off + c * p.h * p.w) >> 2u) + q;
+        var s = vec4<f32>(0.0);
+        for (var r = 0u; r < p.h; r++) {
+            s += xq[base + r * wq];
+        }
+        smq[((p.pool_off + c * hw1 + p.h) >> 2u) + q] = s / f32(p.h);
+    }
+}
+
+// ema_gn_stats on quads: one workgroup per channel, 256 lanes striding over its quads.
+@compute @workgroup_size(256)
+fn ema_gn_stats_q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid3: vec3<u32>) {
+    let c = wid.x;
+    let lid = lid3.x;
+    let n = p.h * p.w;
+    let nq = n >> 2u;
+    var s = 0.0;
+    for (var i = lid; i < nq; i += 256u) {
+        s += sum4(gated_q(c, i));
+    }
+    let mean = wg_sum(s, lid) / f32(n);
+    var v = 0.0;
+    for (var i = lid; i < nq; i += 256u) {
+        let d = gated_q(c, i) - vec4<f32>(mean);
+        v += sum4(d * d);
+    }
+    let var_ = wg_sum(v, lid) / f32(n);
+    if (lid == 0u) {
+        sm_set(p.stat_off + 2u * c, mean);
+        sm_set(p.stat_off + 2u * c + 1u, inverseSqrt(var_ + p.eps));
+    }
+}
+
+// ema_softmax2 with the channel means of x2 summed over quads.
+@compute @workgroup_size(256)
+fn ema_softmax2_q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid3: vec3<u32>) {
+    let k = wid.x;
+    let lid = lid3.x;
+    let n = p.h * p.w;
+    let nq = n >> 2u;
+    for (var j = 0u; j < p.cg; j++) {
+        let c = k * p.cg + j;
+        var s = 0.0;
+        for (var i = lid; i < nq; i += 256u) {
+            s += sum4(x2q[c * nq + i]);
+        }
+        let m = wg_sum(s, lid) / f32(n);
+        if (lid == 0u) {
+            sm[p.s2_off + c] = m;
+        }
+    }
+    if (lid == 0u) {
+        group_softmax(k);
+    }
+}
+
+// One invocation per (group, quad): ema_out for 4 pixels.
+@compute @workgroup_size(64)
+fn ema_out_q(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let nq = (p.h * p.w) >> 2u;
+    let i = gid.x + gid.y * nwg.x * 64u;
+    let groups = p.c / p.cg;
+    if (i >= groups * nq) {
+        return;
+    }
+    let k = i / nq;
+    let qi = i - k * nq;
+    var wm = vec4<f32>(0.0);
+    for (var j = 0u; j < p.cg; j++) {
+        let c = k * p.cg + j;
+        let x1 = (gated_q(c, qi) - vec4<f32>(sm_get(p.stat_off + 2u * c))) * sm_get(p.stat_off + 2u * c + 1u) * consts[j] + vec4<f32>(consts[p.cg + j]);
+        wm += consts[2u * p.cg + j] * x2q[c * nq + qi] + sm_get(p.s2_off + c) * x1;
+    }
+    let gate = vec4<f32>(1.0) / (vec4<f32>(1.0) + exp(-wm));
+    for (var j = 0u; j < p.cg; j++) {
+        let c = k * p.cg + j;
+        yq[((p.y_off + c * p.h * p.w) >> 2u) + qi] = xq[((p.x_off + c * p.h * p.w) >> 2u) + qi] * gate;
     }
 }

@@ -78,16 +78,24 @@ fn copy(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
 @group(0) @binding(1) var<storage, read_write> xq: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read_write> yq: array<vec4<f32>>;
 
+// Quad i of a flat run of rows of whole quads (all channels' rows one after another): its row
+// (counted over all channels) and its quad column.
+fn quad_row_col(i: u32) -> vec2<u32> {
+    let wq = p.w >> 2u;
+    let r = i / wq;
+    return vec2<u32>(r, i - r * wq);
+}
+
 @compute @workgroup_size(256)
 fn upsample2x_quad(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = flat(gid, nwg);
     if (i >= p.n) {
         return;
     }
-    // row r of the c h input rows (all channels), quad column col
     let wq = p.w >> 2u;
-    let r = i / wq;
-    let col = i - r * wq;
+    let rc = quad_row_col(i);
+    let r = rc.x;
+    let col = rc.y;
     let v = xq[(p.x_off >> 2u) + i];
     let lo = vec4<f32>(v.x, v.x, v.y, v.y);
     let hi = vec4<f32>(v.z, v.z, v.w, v.w);
@@ -119,8 +127,9 @@ fn maxpool_quad(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
         return;
     }
     let wq = p.w >> 2u;
-    let r = i / wq; // output row of all channels (oh = h)
-    let col = i - r * wq;
+    let rc = quad_row_col(i); // output row over all channels (oh = h), quad column
+    let r = rc.x;
+    let col = rc.y;
     let ch = r / p.h;
     let row = r - ch * p.h;
     let pad = i32(POOL_K / 2u);

@@ -941,6 +941,12 @@ fn ema_ref(x: &[f32], c: usize, h: usize, w: usize, t: &ops::EmaTensors) -> Vec<
 }
 
 fn ema_case(g: &Gpu, seed: u64, c: usize, cg: usize, h: usize, w: usize) {
+    ema_case_at(g, seed, c, cg, h, w, 2);
+}
+
+/// An EMA case with the input at channel `x_ch` of a larger buffer; checks that the quad kernels
+/// run where the rows are whole quads at quad offsets, the per-element ones elsewhere.
+fn ema_case_at(g: &Gpu, seed: u64, c: usize, cg: usize, h: usize, w: usize, x_ch: usize) {
     let mut rng = Rng::new(seed);
     let x = rng.vec(c * h * w, -1.0, 2.0);
     let v = [
@@ -957,13 +963,17 @@ fn ema_case(g: &Gpu, seed: u64, c: usize, cg: usize, h: usize, w: usize) {
     assert_eq!((ew.groups as usize, ew.cg as usize), (c / cg, cg));
     // input as a slice at a non-zero offset, output as a slice of another buffer
     let plane = h * w;
-    let mut init = vec![7f32; 2 * plane];
+    let mut init = vec![7f32; x_ch * plane];
     init.extend(&x);
     let xb = g.storage_init("x", &init);
-    let xt = Tensor::new(xb, 0, [c as u32 + 2, h as u32, w as u32]).channels(2, c as u32);
+    let xt = Tensor::new(xb, 0, [(c + x_ch) as u32, h as u32, w as u32]).channels(x_ch as u32, c as u32);
     let yb = g.storage_init("y", &vec![-5f32; (c + 1) * plane]);
     let yt = Tensor::new(yb.clone(), 0, [c as u32 + 1, h as u32, w as u32]).channels(0, c as u32);
-    run(g, &ops::ema(g, "m.21", &xt, &ew, &yt).unwrap());
+    let ds = ops::ema(g, "m.21", &xt, &ew, &yt).unwrap();
+    let quads = h % 4 == 0 && w % 4 == 0 && (x_ch * plane) % 4 == 0;
+    let out = ds.iter().find(|d| d.label.contains("ema_out")).expect("an ema_out dispatch");
+    assert_eq!(out.label.ends_with("_q"), quads, "{}: quad kernels only on rows of whole quads", out.label);
+    run(g, &ds);
     let out = read(g, &yb, (c + 1) * plane);
     assert_close(&format!("ema c={c} cg={cg} {h}x{w}"), &out[..c * plane], &want, 1e-5);
     assert!(out[c * plane..].iter().all(|&v| v == -5.0), "wrote past the output slice");
@@ -977,6 +987,12 @@ fn ema_matches_reference() {
     ema_case(&g, 92, 6, 2, 6, 5); // groups of 2 (per-channel conv path)
     ema_case(&g, 93, 4, 1, 3, 4); // Cg = 1: both softmaxes are 1
     ema_case(&g, 94, 8, 4, 40, 33); // long reductions (over 1000 pixels per channel)
+    // the quad kernels: rows of whole quads at quad offsets
+    ema_case(&g, 95, 16, 8, 8, 12); // 2 groups of 8 (the row-octet grouped 3x3 where it exists)
+    ema_case(&g, 96, 32, 4, 40, 36); // long reductions, 8 groups of 4
+    ema_case(&g, 97, 8, 2, 4, 4); // one quad per row
+    ema_case(&g, 98, 4, 1, 12, 8); // Cg = 1
+    ema_case_at(&g, 99, 8, 4, 5, 4, 1); // 5 rows: the gate rows are off the quad grid
 }
 
 #[test]

@@ -111,20 +111,26 @@ pub fn ema(gpu: &Gpu, label: &str, x: &Tensor, w: &EmaWeights, y: &Tensor) -> Re
     let pools = Tensor::new(sm.clone(), pool_off, [c, 1, hw1]);
     let gates = Tensor::new(sm.clone(), gate_off, [c, 1, hw1]);
     let cn = (c * n) as u64;
+    // The quad variants where rows are whole quads at quad offsets (ema.wgsl): every pass with
+    // a quarter of the loads. The small buffer's gate rows then start on quads too (h + w is a
+    // multiple of 4).
+    let quads = h % 4 == 0 && wd % 4 == 0 && x.offset % 4 == 0 && y.offset % 4 == 0;
+    let (sfx, pool_items, out_items) = if quads { ("_q", c * h + c * wd / 4, w.groups * n / 4) } else { ("", c * hw1, w.groups * n) };
+    let entry = |name: &str| format!("{name}{sfx}");
     let mut ds = Vec::new();
-    ds.push(make_dispatch_at(gpu, format!("{label} ema_pool"), "ema", "ema_pool", &u, &[(2, &x.buffer), (3, &sm)], [(c * hw1).div_ceil(64), 1, 1], 2 * cn, bytes_of(2 * cn))?);
+    ds.push(make_dispatch_at(gpu, format!("{label} ema_pool{sfx}"), "ema", &entry("ema_pool"), &u, &[(2, &x.buffer), (3, &sm)], [pool_items.div_ceil(64), 1, 1], 2 * cn, bytes_of(2 * cn))?);
     ds.extend(conv2d(gpu, &format!("{label}.conv1x1"), &pools, &w.c1, None, &gates)?);
-    ds.push(make_dispatch_at(gpu, format!("{label} ema_gn_stats"), "ema", "ema_gn_stats", &u, &[(2, &x.buffer), (3, &sm)], [c, 1, 1], 8 * cn, bytes_of(2 * cn))?);
+    ds.push(make_dispatch_at(gpu, format!("{label} ema_gn_stats{sfx}"), "ema", &entry("ema_gn_stats"), &u, &[(2, &x.buffer), (3, &sm)], [c, 1, 1], 8 * cn, bytes_of(2 * cn))?);
     ds.extend(conv2d(gpu, &format!("{label}.conv3x3"), x, &w.c3, None, &x2)?);
-    ds.push(make_dispatch_at(gpu, format!("{label} ema_softmax2"), "ema", "ema_softmax2", &u, &[(3, &sm), (4, &x2.buffer)], [w.groups, 1, 1], cn, bytes_of(cn))?);
+    ds.push(make_dispatch_at(gpu, format!("{label} ema_softmax2{sfx}"), "ema", &entry("ema_softmax2"), &u, &[(3, &sm), (4, &x2.buffer)], [w.groups, 1, 1], cn, bytes_of(cn))?);
     ds.push(make_dispatch_at(
         gpu,
-        format!("{label} ema_out"),
+        format!("{label} ema_out{sfx}"),
         "ema",
-        "ema_out",
+        &entry("ema_out"),
         &u,
         &[(1, &w.consts), (2, &x.buffer), (3, &sm), (4, &x2.buffer), (5, &y.buffer)],
-        groups_1d(w.groups * n, 64),
+        groups_1d(out_items, 64),
         12 * cn,
         bytes_of(4 * cn),
     )?);
