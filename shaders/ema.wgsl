@@ -262,24 +262,26 @@ fn ema_pool_q(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
 }
 
+// This lane's part of the sum over channel c's quads of the gated values (`squares` false) or of
+// their squared deviations from `mean` (true).
+fn gated_part_q(c: u32, lid: u32, mean: f32, squares: bool) -> f32 {
+    let nq = (p.h * p.w) >> 2u;
+    var s = 0.0;
+    for (var i = lid; i < nq; i += 256u) {
+        let d = gated_q(c, i) - vec4<f32>(mean);
+        s += sum4(select(d, d * d, squares));
+    }
+    return s;
+}
+
 // ema_gn_stats on quads: one workgroup per channel, 256 lanes striding over its quads.
 @compute @workgroup_size(256)
 fn ema_gn_stats_q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid3: vec3<u32>) {
     let c = wid.x;
     let lid = lid3.x;
-    let n = p.h * p.w;
-    let nq = n >> 2u;
-    var s = 0.0;
-    for (var i = lid; i < nq; i += 256u) {
-        s += sum4(gated_q(c, i));
-    }
-    let mean = wg_sum(s, lid) / f32(n);
-    var v = 0.0;
-    for (var i = lid; i < nq; i += 256u) {
-        let d = gated_q(c, i) - vec4<f32>(mean);
-        v += sum4(d * d);
-    }
-    let var_ = wg_sum(v, lid) / f32(n);
+    let n = f32(p.h * p.w);
+    let mean = wg_sum(gated_part_q(c, lid, 0.0, false), lid) / n;
+    let var_ = wg_sum(gated_part_q(c, lid, mean, true), lid) / n;
     if (lid == 0u) {
         sm_set(p.stat_off + 2u * c, mean);
         sm_set(p.stat_off + 2u * c + 1u, inverseSqrt(var_ + p.eps));
@@ -291,15 +293,14 @@ fn ema_gn_stats_q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
 fn ema_softmax2_q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid3: vec3<u32>) {
     let k = wid.x;
     let lid = lid3.x;
-    let n = p.h * p.w;
-    let nq = n >> 2u;
+    let nq = (p.h * p.w) >> 2u;
     for (var j = 0u; j < p.cg; j++) {
         let c = k * p.cg + j;
         var s = 0.0;
         for (var i = lid; i < nq; i += 256u) {
             s += sum4(x2q[c * nq + i]);
         }
-        let m = wg_sum(s, lid) / f32(n);
+        let m = wg_sum(s, lid) / f32(4u * nq);
         if (lid == 0u) {
             sm[p.s2_off + c] = m;
         }
