@@ -57,18 +57,23 @@ fn ema_pool(@builtin(global_invocation_id) gid: vec3<u32>) {
     sm[p.pool_off + i] = s;
 }
 
-// (pix / w, pix % w) without integer division: lavapipe scalarises vector integer division
+// (i / d, i % d) without integer division: lavapipe scalarises vector integer division
 // (one scalar divide per lane), which dominated the GroupNorm statistics pass. The float
-// quotient is off by at most one for pix < 2^24 and is corrected exactly.
-fn row_col(pix: u32) -> vec2<u32> {
-    var q = u32(f32(pix) / f32(p.w));
-    if (q * p.w > pix) {
+// quotient is off by at most one for i < 2^24 and is corrected exactly.
+fn div_mod(i: u32, d: u32) -> vec2<u32> {
+    var q = u32(f32(i) / f32(d));
+    if (q * d > i) {
         q -= 1u;
     }
-    if ((q + 1u) * p.w <= pix) {
+    if ((q + 1u) * d <= i) {
         q += 1u;
     }
-    return vec2<u32>(q, pix - q * p.w);
+    return vec2<u32>(q, i - q * d);
+}
+
+// (row, column) of pixel pix of a plane.
+fn row_col(pix: u32) -> vec2<u32> {
+    return div_mod(pix, p.w);
 }
 
 fn gated(c: u32, pix: u32) -> f32 {
@@ -203,17 +208,9 @@ fn sm_set(j: u32, v: f32) {
     smq[j >> 2u][j & 3u] = v;
 }
 
-// (row, quad column) of quad i of a plane, by the corrected f32 quotient of row_col.
+// (row, quad column) of quad i of a plane.
 fn quad_row_col(i: u32) -> vec2<u32> {
-    let wq = p.w >> 2u;
-    var r = u32(f32(i) / f32(wq));
-    if (r * wq > i) {
-        r -= 1u;
-    }
-    if ((r + 1u) * wq <= i) {
-        r += 1u;
-    }
-    return vec2<u32>(r, i - r * wq);
+    return div_mod(i, p.w >> 2u);
 }
 
 fn sum4(v: vec4<f32>) -> f32 {

@@ -1,5 +1,5 @@
 //! ConvTranspose2d, kernel 2, stride 2, padding 0 (the Proto upsample).
-use super::conv::{workgroup_size_for, ConvShape, QuadUniform};
+use super::conv::{octet_kernel_for, workgroup_size_for, ConvShape, QuadUniform};
 use super::{bytes_of, check_shape, check_view, make_dispatch, make_dispatch_full, model_err, ConvPath};
 use crate::error::Result;
 use crate::gpu::{Dispatch, Gpu, Tensor};
@@ -86,7 +86,9 @@ pub fn conv_transpose2x2_path(gpu: &Gpu, label: &str, x: &Tensor, w: &ConvTWeigh
     let u = ConvTUniform { c_in: w.c_in, h: x.h(), w: x.w(), x_off: x.offset, c_out: w.c_out, y_off: y.offset, _p: [0; 2] };
     let macs = y.len() as u64 * w.c_in as u64;
     let bytes = bytes_of(x.len() as u64 + y.len() as u64 + w.wts.size() / 4);
-    let octets = x.plane() % 8 == 0 && x.w() % 4 == 0 && x.offset % 8 == 0 && w.c_in % 4 == 0 && y.offset % 8 == 0;
+    // conv1x1o's input layout (octet_kernel_for), whole-quad rows for the epilogue's
+    // row split, and octet output stores
+    let octets = octet_kernel_for("conv1x1q", w.c_in, x.h(), x.w(), x.offset).is_some() && x.w() % 4 == 0 && y.offset % 8 == 0;
     if let (ConvPath::Auto, true, Some(bias)) = (path, octets, &w.bias_per_tap) {
         // conv1x1o's work split: QN = 8 input quads x 4 blocks (the 4 taps of 4 channels)
         let qn = 8;
