@@ -11,9 +11,12 @@ struct Params {
     k: u32, stride: u32, pad: u32, scale: u32,
 }
 
+// Activations in the storage precision (f32, or f16 on the gpu table: src/gpu/device_table.rs).
+alias Store = f32;
+
 @group(0) @binding(0) var<uniform> p: Params;
-@group(0) @binding(1) var<storage, read_write> x: array<f32>;
-@group(0) @binding(2) var<storage, read_write> y: array<f32>;
+@group(0) @binding(1) var<storage, read_write> x: array<Store>;
+@group(0) @binding(2) var<storage, read_write> y: array<Store>;
 
 fn flat(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
     return gid.x + gid.y * nwg.x * 256u;
@@ -40,10 +43,10 @@ fn maxpool(@builtin(global_invocation_id) gid: vec3<u32>) {
     var m = -3.4028235e38;
     for (var yy = ylo; yy < yhi; yy++) {
         for (var xx = xlo; xx < xhi; xx++) {
-            m = max(m, x[base + yy * p.w + xx]);
+            m = max(m, f32(x[base + yy * p.w + xx]));
         }
     }
-    y[p.y_off + i] = m;
+    y[p.y_off + i] = Store(m);
 }
 
 // out[c, y, x] = in[c, y / scale, x / scale].
@@ -67,6 +70,29 @@ fn copy(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         return;
     }
     y[p.y_off + i] = x[p.x_off + i];
+}
+
+// The network's f32 boundary when activations are stored in f16: `narrow` copies the f32
+// input image into the stored input, `widen` the stored protos into the f32 output.
+@group(0) @binding(1) var<storage, read_write> xf: array<f32>;
+@group(0) @binding(2) var<storage, read_write> yf: array<f32>;
+
+@compute @workgroup_size(256)
+fn narrow(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = flat(gid, nwg);
+    if (i >= p.n) {
+        return;
+    }
+    y[p.y_off + i] = Store(xf[p.x_off + i]);
+}
+
+@compute @workgroup_size(256)
+fn widen(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = flat(gid, nwg);
+    if (i >= p.n) {
+        return;
+    }
+    yf[p.y_off + i] = f32(x[p.x_off + i]);
 }
 
 // upsample_nearest by 2 for rows of whole quads (input width a multiple of 4, offsets

@@ -110,7 +110,7 @@ fn memory_plan_of_a_long_model_is_fast() {
     let spec = ModelSpec { layers, ..base };
     let t = std::time::Instant::now();
     let g = tapvision::nn::lower(&spec, 64, 64).unwrap();
-    let plan = Plan::new(&g);
+    let plan = Plan::new(&g, 4);
     assert!(t.elapsed().as_secs_f64() < 8.0, "{:?} for {n} layers", t.elapsed());
     assert!(plan.buffers.len() <= 8, "a chain needs few buffers: {}", plan.buffers.len());
 }

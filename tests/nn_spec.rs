@@ -79,8 +79,8 @@ fn check_model(name: &str, gflops_640: (f64, f64)) {
             }
         }
         // The memory plan never lets two live tensors share a buffer, and it saves memory.
-        let plan = Plan::new(&g);
-        plan.verify(&g).unwrap();
+        let plan = Plan::new(&g, 4);
+        plan.verify(&g, 4).unwrap();
         assert!(plan.bytes_with_reuse < plan.bytes_without_reuse / 2, "{name}: plan saves little");
     }
 }

@@ -13,6 +13,7 @@
 //!   into an encoder, so a whole forward pass is one submit.
 //! - [`Gpu::read_f32`] / [`Gpu::read_u32`] copy a buffer back (tests, CLI); hot paths keep their
 //!   own persistent staging buffers through [`Readback`].
+mod device_table;
 mod kernel;
 pub mod profiler;
 pub mod shader_types;
@@ -20,6 +21,9 @@ mod shaders;
 mod tensor;
 mod wgsl_include;
 
+pub use device_table::{
+    choose_table, load_store_bytes, store_bytes, store_variant, GpuOptions, KernelTable, Precision, STORE_F32,
+};
 pub use kernel::Kernel;
 pub use shader_types::{FieldLayout, ShaderOverrides, StructLayout};
 pub use shaders::{shader_names, shader_source};
@@ -41,6 +45,10 @@ pub struct Gpu {
     pub info: wgpu::AdapterInfo,
     pub features: wgpu::Features,
     pub limits: wgpu::Limits,
+    /// The kernel families this device runs ([`choose_table`], or as asked).
+    kernels: KernelTable,
+    /// Storage precision of activations and convolution weights.
+    precision: Precision,
     pipelines: Arc<Mutex<HashMap<PipelineKey, wgpu::ComputePipeline>>>,
     modules: Arc<Mutex<HashMap<String, wgpu::ShaderModule>>>,
     allocated: Arc<AllocCounter>,
@@ -83,14 +91,23 @@ fn adapter_rank(t: wgpu::DeviceType) -> u32 {
 }
 
 impl Gpu {
-    /// Open the best adapter. `TAPVISION_ADAPTER=<substring>` picks one by name instead.
+    /// Open the best adapter with the options of the environment ([`GpuOptions::from_env`]):
+    /// `TAPVISION_ADAPTER=<substring>` picks one by name, `TAPVISION_KERNELS` the kernel table,
+    /// `TAPVISION_PRECISION` the storage precision.
     pub fn new() -> Result<Gpu> {
-        let wanted = std::env::var("TAPVISION_ADAPTER").ok().filter(|s| !s.is_empty());
-        Self::with_adapter(wanted.as_deref())
+        Self::with_options(&GpuOptions::from_env()?)
     }
 
-    /// Open the adapter whose name contains `name` (case-insensitive), or the best one.
+    /// Open the adapter whose name contains `name` (case-insensitive), or the best one; the
+    /// other options from the environment.
     pub fn with_adapter(name: Option<&str>) -> Result<Gpu> {
+        let opts = GpuOptions { adapter: name.map(str::to_string), ..GpuOptions::from_env()? };
+        Self::with_options(&opts)
+    }
+
+    /// Open a device as `opts` asks. f16 needs the GPU table and `SHADER_F16`.
+    pub fn with_options(opts: &GpuOptions) -> Result<Gpu> {
+        let name = opts.adapter.as_deref();
         let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
         // Deployment is Vulkan (a Jetson, or lavapipe in CI); probing GL/EGL only adds noise.
         // `WGPU_BACKEND` still overrides this.
@@ -151,12 +168,28 @@ impl Gpu {
             trace: wgpu::Trace::Off,
         }))
         .map_err(|e| Error::Gpu(format!("cannot open {}: {e}", info.name)))?;
+        let kernels = opts.kernels.unwrap_or_else(|| choose_table(info.device_type, &limits));
+        if opts.precision == Precision::F16 {
+            if !features.contains(wgpu::Features::SHADER_F16) {
+                return Err(Error::input(format!(
+                    "precision f16 needs 16-bit shader floats (SHADER_F16), which {} does not offer; use f32",
+                    info.name
+                )));
+            }
+            if kernels != KernelTable::Gpu {
+                return Err(Error::input(
+                    "precision f16 runs on the gpu kernel table only (TAPVISION_KERNELS=lavapipe was asked)",
+                ));
+            }
+        }
         Ok(Gpu {
             device,
             queue,
             info,
             features,
             limits,
+            kernels,
+            precision: opts.precision,
             pipelines: Default::default(),
             modules: Default::default(),
             allocated: Default::default(),
@@ -165,7 +198,50 @@ impl Gpu {
 
     /// One line naming the adapter, for logs and benchmark reports.
     pub fn describe(&self) -> String {
-        format!("{} ({:?}, {:?})", self.info.name, self.info.device_type, self.info.backend)
+        format!(
+            "{} ({:?}, {:?}; {} kernels, {})",
+            self.info.name,
+            self.info.device_type,
+            self.info.backend,
+            self.kernels.name(),
+            self.precision.name()
+        )
+    }
+
+    /// The kernel table this device runs.
+    pub fn kernel_table(&self) -> KernelTable {
+        self.kernels
+    }
+
+    /// Storage precision of activations and convolution weights.
+    pub fn precision(&self) -> Precision {
+        self.precision
+    }
+
+    /// Bytes of `elements` stored activations or weights.
+    pub fn store_len(&self, elements: u64) -> u64 {
+        elements * self.precision.bytes()
+    }
+
+    /// A storage buffer holding `data` in the storage precision (weights and activations that
+    /// the `Store`-typed bindings of the shaders read).
+    pub fn storage_store(&self, label: &str, data: &[f32]) -> wgpu::Buffer {
+        let bytes = store_bytes(data, self.precision);
+        let buf = self.storage(label, bytes.len() as u64);
+        self.write(&buf, 0, &bytes);
+        buf
+    }
+
+    /// Read `len` stored elements (storage precision) from element `offset` as f32.
+    pub fn read_store(&self, buf: &wgpu::Buffer, offset: u64, len: usize) -> Result<Vec<f32>> {
+        let b = self.precision.bytes();
+        let (start, end) = (offset * b, (offset + len as u64) * b);
+        // read whole words: copies need 4-byte aligned offsets and sizes
+        let (a, z) = (start / 4 * 4, end.div_ceil(4) * 4);
+        let words = self.read_u32(buf, a / 4, ((z - a) / 4) as usize)?;
+        let bytes: Vec<u8> = words.iter().flat_map(|w| w.to_le_bytes()).collect();
+        let skip = (start - a) as usize;
+        Ok(load_store_bytes(&bytes[skip..skip + (end - start) as usize], self.precision))
     }
 
     /// Buffers (and bytes) created through this context's helpers so far.
@@ -194,7 +270,7 @@ impl Gpu {
         if let Some(m) = modules.get(family) {
             return Ok(m.clone());
         }
-        let src = shader_source(family)?;
+        let src = store_variant(family, shader_source(family)?, self.precision)?;
         // Every kernel guards its own indices; naga's extra bounds checks cost a lot on lavapipe.
         // TAPVISION_CHECKED_SHADERS=1 turns them back on for debugging.
         let checked = std::env::var("TAPVISION_CHECKED_SHADERS").is_ok_and(|v| v == "1");

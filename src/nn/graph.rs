@@ -45,8 +45,12 @@ pub struct TensorInfo {
 }
 
 impl TensorInfo {
+    pub fn elements(&self) -> u64 {
+        self.shape.iter().map(|&x| x as u64).product::<u64>()
+    }
+    /// Bytes as f32.
     pub fn bytes(&self) -> u64 {
-        self.shape.iter().map(|&x| x as u64).product::<u64>() * 4
+        self.elements() * 4
     }
 }
 

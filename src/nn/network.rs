@@ -6,7 +6,7 @@ use super::plan::Plan;
 use super::spec::ModelSpec;
 use super::weights::WeightFile;
 use super::{check_file, ModelMeta};
-use crate::gpu::{Dispatch, Gpu, Readback, Tensor};
+use crate::gpu::{Dispatch, Gpu, Precision, Readback, Tensor};
 use crate::{Error, Result};
 use std::collections::HashMap;
 use std::path::Path;
@@ -187,7 +187,8 @@ impl Network {
     fn build_session(&self, h: u32, w: u32) -> Result<Session> {
         let gpu = &self.gpu;
         let graph = super::lower(&self.spec, h, w)?;
-        let plan = Plan::new(&graph);
+        let store = gpu.precision();
+        let plan = Plan::new(&graph, store.bytes());
         let max_bind = gpu.limits.max_storage_buffer_binding_size;
         // One buffer per pooled slot, one per dedicated tensor.
         let mut pooled = Vec::with_capacity(plan.buffers.len());
@@ -201,19 +202,32 @@ impl Network {
         }
         let mut buffer_bytes: u64 = plan.bytes_with_reuse;
         let mut dedicated: HashMap<usize, wgpu::Buffer> = HashMap::new();
+        let mut add_buffer = |label: &str, bytes: u64| -> Result<wgpu::Buffer> {
+            if bytes > max_bind {
+                return Err(Error::input(format!("input {h}×{w} is too large: {label} needs {bytes} bytes")));
+            }
+            buffer_bytes += bytes;
+            Ok(gpu.storage(label, bytes))
+        };
         for (id, t) in graph.tensors.iter().enumerate() {
             if t.role != Role::Pooled {
-                if t.bytes() > max_bind {
-                    return Err(Error::input(format!(
-                        "input {h}×{w} is too large: {} needs {} bytes",
-                        t.label,
-                        t.bytes()
-                    )));
-                }
-                dedicated.insert(id, gpu.storage(&t.label, t.bytes()));
-                buffer_bytes += t.bytes();
+                // output0 is written in f32 by the head in every precision
+                let bytes = if id == graph.output0.id { t.bytes() } else { gpu.store_len(t.elements()) };
+                dedicated.insert(id, add_buffer(&t.label, bytes)?);
             }
         }
+        // The network's boundary is f32 in every precision: with f16 storage the image is
+        // narrowed into the stored input first and the protos widened into f32 last.
+        let stored = store != Precision::F32;
+        let mut f32_boundary = |r: &TRef, label: &str| -> Result<Tensor> {
+            let bytes = 4 * r.c as u64 * r.h as u64 * r.w as u64;
+            Ok(Tensor::new(add_buffer(label, bytes)?, 0, [r.c, r.h, r.w]))
+        };
+        let input_f32 = if stored { Some(f32_boundary(&graph.input, "input.f32")?) } else { None };
+        let protos_f32 = match (&graph.protos, stored) {
+            (Some(p), true) => Some(f32_boundary(p, "protos.f32")?),
+            _ => None,
+        };
         let view = |r: &TRef| -> Tensor {
             let buf = match plan.assign[r.id] {
                 Some(b) => pooled[b].clone(),
@@ -223,6 +237,10 @@ impl Network {
         };
         let mut dispatches = Vec::new();
         let mut dispatch_layers = Vec::new();
+        if let Some(x) = &input_f32 {
+            dispatches.extend(ops::convert_precision(gpu, "input", x, &view(&graph.input), true)?);
+            dispatch_layers.push(0);
+        }
         for op in &graph.ops {
             let x = view(&op.inputs[0]);
             let y = view(&op.output);
@@ -256,9 +274,14 @@ impl Network {
             dispatch_layers.extend(std::iter::repeat_n(op.layer, ds.len()));
             dispatches.extend(ds);
         }
-        let input = view(&graph.input);
+        if let (Some(p), Some(y)) = (&graph.protos, &protos_f32) {
+            let last = graph.ops.last().map_or(0, |op| op.layer);
+            dispatches.extend(ops::convert_precision(gpu, "protos", &view(p), y, false)?);
+            dispatch_layers.push(last);
+        }
+        let input = input_f32.unwrap_or_else(|| view(&graph.input));
         let output0 = view(&graph.output0);
-        let protos = graph.protos.as_ref().map(view);
+        let protos = protos_f32.or_else(|| graph.protos.as_ref().map(view));
         let readback0 = Readback::new(gpu, output0.len() as u64 * 4);
         let readback1 = protos.as_ref().map(|p| Readback::new(gpu, p.len() as u64 * 4));
         buffer_bytes += readback0.buffer.size() + readback1.as_ref().map_or(0, |r| r.buffer.size());

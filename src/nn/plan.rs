@@ -24,12 +24,14 @@ pub struct Plan {
 }
 
 impl Plan {
-    pub fn new(g: &Graph) -> Plan {
+    /// The plan for `g` with `elem_bytes` per element (4 for f32 storage, 2 for f16).
+    pub fn new(g: &Graph, elem_bytes: u64) -> Plan {
+        let bytes = |t: usize| g.tensors[t].elements() * elem_bytes;
         let life = g.lifetimes();
         let mut order: Vec<usize> =
             (0..g.tensors.len()).filter(|&i| g.tensors[i].role == Role::Pooled && life[i].is_some()).collect();
         // Largest first; ties by first use so the plan is deterministic.
-        order.sort_by_key(|&i| (std::cmp::Reverse(g.tensors[i].bytes()), life[i].unwrap().0));
+        order.sort_by_key(|&i| (std::cmp::Reverse(bytes(i)), life[i].unwrap().0));
         let mut buffers: Vec<u64> = Vec::new();
         // Per buffer, the disjoint lifetimes it holds, start → end: whether [a, z] is free is
         // one look-up (the last lifetime starting at or before z must end before a), not a
@@ -43,7 +45,7 @@ impl Plan {
             let b = match best {
                 Some(b) => b,
                 None => {
-                    buffers.push(g.tensors[t].bytes());
+                    buffers.push(bytes(t));
                     busy.push(BTreeMap::new());
                     buffers.len() - 1
                 }
@@ -51,13 +53,14 @@ impl Plan {
             busy[b].insert(a, z);
             assign[t] = Some(b);
         }
-        let bytes_without_reuse = order.iter().map(|&t| g.tensors[t].bytes()).sum();
+        let bytes_without_reuse = order.iter().map(|&t| bytes(t)).sum();
         let bytes_with_reuse = buffers.iter().sum();
         Plan { buffers, assign, bytes_without_reuse, bytes_with_reuse }
     }
 
-    /// Check the plan: no two tensors sharing a buffer are alive at the same op.
-    pub fn verify(&self, g: &Graph) -> Result<(), String> {
+    /// Check the plan: no two tensors sharing a buffer are alive at the same op, and each
+    /// fits its buffer at `elem_bytes` per element.
+    pub fn verify(&self, g: &Graph, elem_bytes: u64) -> Result<(), String> {
         let life = g.lifetimes();
         for i in 0..g.tensors.len() {
             for j in i + 1..g.tensors.len() {
@@ -73,7 +76,7 @@ impl Plan {
                 }
             }
             if let Some(b) = self.assign[i] {
-                if self.buffers[b] < g.tensors[i].bytes() {
+                if self.buffers[b] < g.tensors[i].elements() * elem_bytes {
                     return Err(format!("{} does not fit buffer {b}", g.tensors[i].label));
                 }
             }

@@ -57,7 +57,7 @@ pub fn summarize(spec: &ModelSpec, h: u32, w: u32, present: &dyn Fn(&str) -> boo
         })
         .collect();
     let params = layers.iter().map(|l| l.params).sum();
-    let plan = super::plan::Plan::new(&g);
+    let plan = super::plan::Plan::new(&g, 4);
     Ok(Summary {
         params,
         gflops: 2.0 * g.macs() as f64 / 1e9,

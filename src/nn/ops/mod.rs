@@ -32,7 +32,7 @@ pub use convt::{
 pub use ema::{ema, upload_ema, EmaTensors, EmaWeights, EMA_GN_EPS};
 pub use focal::{focal_next, upload_focal, FocalTensors, FocalWeights, FOCAL_LN_EPS};
 pub use head::head_decode;
-pub use resample::{copy, maxpool, upsample_nearest};
+pub use resample::{convert_precision, copy, maxpool, upsample_nearest};
 
 use crate::error::{Error, Result};
 use crate::gpu::Tensor;

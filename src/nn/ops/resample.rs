@@ -1,7 +1,7 @@
 //! Data-movement ops: max-pool, nearest upsample, copy (`shaders/resample.wgsl`).
 use super::{bytes_of, check_shape, check_view, model_err};
 use crate::error::Result;
-use crate::gpu::{groups_1d, Dispatch, Gpu, Kernel, Tensor};
+use crate::gpu::{groups_1d, Dispatch, Gpu, Kernel, KernelTable, Tensor};
 
 use crate::gpu::shader_types::resample::{self, Params as ResampleUniform};
 
@@ -35,7 +35,7 @@ fn kernel<'a>(
     // The copy and the quad kernels are flat over `u.n` items; the per-element maxpool and
     // upsample take a (column, row, channel) grid.
     let groups = match entry {
-        "copy" | "upsample2x_quad" | "maxpool_quad" => groups_1d(u.n, 256),
+        "copy" | "narrow" | "widen" | "upsample2x_quad" | "maxpool_quad" => groups_1d(u.n, 256),
         _ => [y.w().div_ceil(256), y.h(), y.c()],
     };
     Kernel::new(gpu, "resample", entry)
@@ -45,9 +45,13 @@ fn kernel<'a>(
         .cost(flops, bytes)
 }
 
-/// Whether both views start on a quad and the rows are whole quads (the quad kernels).
-fn quad_rows(x: &Tensor, y: &Tensor) -> bool {
-    x.w().is_multiple_of(4) && x.offset.is_multiple_of(4) && y.offset.is_multiple_of(4)
+/// Whether the quad kernels (lavapipe's table only) run these views: both start on a quad and
+/// the rows are whole quads.
+fn quad_rows(gpu: &Gpu, x: &Tensor, y: &Tensor) -> bool {
+    gpu.kernel_table() == KernelTable::Lavapipe
+        && x.w().is_multiple_of(4)
+        && x.offset.is_multiple_of(4)
+        && y.offset.is_multiple_of(4)
 }
 
 /// Max-pool with a `k`×`k` window (PyTorch `MaxPool2d`, padding acts as -inf, floor mode).
@@ -71,7 +75,7 @@ pub fn maxpool(gpu: &Gpu, label: &str, x: &Tensor, k: u32, stride: u32, pad: u32
     u.pad = pad;
     let flops = y.len() as u64 * (k * k) as u64;
     // SPPF's pools (k 5, stride 1, pad 2) on rows of whole quads: the quad kernel
-    if stride == 1 && k % 2 == 1 && k <= 9 && pad == k / 2 && quad_rows(x, y) {
+    if stride == 1 && k % 2 == 1 && k <= 9 && pad == k / 2 && quad_rows(gpu, x, y) {
         u.n = y.len() / 4;
         let d = kernel(gpu, "maxpool_quad", &u, x, y, flops)
             .label(format!("{label} maxpool{k}q"))
@@ -90,7 +94,7 @@ pub fn upsample_nearest(gpu: &Gpu, label: &str, x: &Tensor, scale: u32, y: &Tens
     check_shape(label, "output", y, [x.c(), x.h() * scale, x.w() * scale])?;
     let mut u = uniform(x, y);
     u.scale = scale;
-    if scale == 2 && quad_rows(x, y) {
+    if scale == 2 && quad_rows(gpu, x, y) {
         u.n = x.len() / 4;
         return Ok(vec![kernel(gpu, "upsample2x_quad", &u, x, y, 0)
             .label(format!("{label} upsample{scale}xq"))
@@ -104,4 +108,13 @@ pub fn copy(gpu: &Gpu, label: &str, x: &Tensor, y: &Tensor) -> Result<Vec<Dispat
     check_view(label, "input", x)?;
     check_shape(label, "output", y, x.shape)?;
     Ok(vec![kernel(gpu, "copy", &uniform(x, y), x, y, 0).label(format!("{label} copy")).build()?])
+}
+
+/// Between the f32 boundary of the network and its stored activations: `narrow` an f32 `x`
+/// into stored `y`, or `widen` a stored `x` into an f32 `y` (same shape).
+pub fn convert_precision(gpu: &Gpu, label: &str, x: &Tensor, y: &Tensor, narrow: bool) -> Result<Vec<Dispatch>> {
+    check_view(label, "input", x)?;
+    check_shape(label, "output", y, x.shape)?;
+    let entry = if narrow { "narrow" } else { "widen" };
+    Ok(vec![kernel(gpu, entry, &uniform(x, y), x, y, 0).label(format!("{label} {entry}")).build()?])
 }
