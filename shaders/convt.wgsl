@@ -14,8 +14,10 @@ struct Params {
 @group(0) @binding(0) var<uniform> p: Params;
 @group(0) @binding(1) var<storage, read> wts: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read> bias: array<vec4<f32>>;
-@group(0) @binding(3) var<storage, read_write> x: array<f32>;
-@group(0) @binding(4) var<storage, read_write> y: array<f32>;
+// Activations in the storage precision (src/gpu/device_table.rs); weights stay f32 (one small layer).
+alias Store = f32;
+@group(0) @binding(3) var<storage, read_write> x: array<Store>;
+@group(0) @binding(4) var<storage, read_write> y: array<Store>;
 
 fn put(v: vec4<f32>, co0: u32, oy: u32, ox: u32) {
     let ow = 2u * p.w;
@@ -23,7 +25,7 @@ fn put(v: vec4<f32>, co0: u32, oy: u32, ox: u32) {
     let base = p.y_off + oy * ow + ox;
     for (var j = 0u; j < 4u; j++) {
         if (co0 + j < p.c_out) {
-            y[base + (co0 + j) * plane] = v[j];
+            y[base + (co0 + j) * plane] = Store(v[j]);
         }
     }
 }
@@ -44,7 +46,7 @@ fn convt2x2(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id
     var a10 = b;
     var a11 = b;
     for (var ci = 0u; ci < p.c_in; ci++) {
-        let v = vec4<f32>(x[p.x_off + ci * plane + i]);
+        let v = vec4<f32>(f32(x[p.x_off + ci * plane + i]));
         let wb = (cob * p.c_in + ci) * 4u;
         a00 = fma(wts[wb], v, a00);
         a01 = fma(wts[wb + 1u], v, a01);

@@ -23,12 +23,16 @@ struct Params {
     stat_off: u32, s2_off: u32, eps: f32, _p0: u32,
 }
 
+// x, y, x2 and sm hold activations in the storage precision (src/gpu/device_table.rs): the
+// convolutions read the pools from sm and write the gates into it, and write x2.
+alias Store = f32;
+
 @group(0) @binding(0) var<uniform> p: Params;
 @group(0) @binding(1) var<storage, read> consts: array<f32>;
-@group(0) @binding(2) var<storage, read_write> x: array<f32>;
-@group(0) @binding(3) var<storage, read_write> sm: array<f32>;
-@group(0) @binding(4) var<storage, read_write> x2: array<f32>;
-@group(0) @binding(5) var<storage, read_write> y: array<f32>;
+@group(0) @binding(2) var<storage, read_write> x: array<Store>;
+@group(0) @binding(3) var<storage, read_write> sm: array<Store>;
+@group(0) @binding(4) var<storage, read_write> x2: array<Store>;
+@group(0) @binding(5) var<storage, read_write> y: array<Store>;
 
 // Directional average pools: one invocation per (channel, row-or-column). Workgroup size 64.
 @compute @workgroup_size(64)
@@ -44,17 +48,17 @@ fn ema_pool(@builtin(global_invocation_id) gid: vec3<u32>) {
     var s = 0.0;
     if (j < p.h) {
         for (var xx = 0u; xx < p.w; xx++) {
-            s += x[base + j * p.w + xx];
+            s += f32(x[base + j * p.w + xx]);
         }
         s /= f32(p.w);
     } else {
         let xx = j - p.h;
         for (var yy = 0u; yy < p.h; yy++) {
-            s += x[base + yy * p.w + xx];
+            s += f32(x[base + yy * p.w + xx]);
         }
         s /= f32(p.h);
     }
-    sm[p.pool_off + i] = s;
+    sm[p.pool_off + i] = Store(s);
 }
 
 // (i / d, i % d) without integer division: lavapipe scalarises vector integer division
@@ -79,9 +83,9 @@ fn row_col(pix: u32) -> vec2<u32> {
 fn gated(c: u32, pix: u32) -> f32 {
     let hw1 = p.h + p.w;
     let rc = row_col(pix);
-    let gy = sm[p.gate_off + c * hw1 + rc.x];
-    let gx = sm[p.gate_off + c * hw1 + p.h + rc.y];
-    return x[p.x_off + c * p.h * p.w + pix] * gy * gx;
+    let gy = f32(sm[p.gate_off + c * hw1 + rc.x]);
+    let gx = f32(sm[p.gate_off + c * hw1 + p.h + rc.y]);
+    return f32(x[p.x_off + c * p.h * p.w + pix]) * gy * gx;
 }
 
 // Workgroup-wide sum of 256 partial values (tree reduction in workgroup memory).
@@ -120,8 +124,8 @@ fn ema_gn_stats(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation
     }
     let var_ = wg_sum(v, lid) / f32(n);
     if (lid == 0u) {
-        sm[p.stat_off + 2u * c] = mean;
-        sm[p.stat_off + 2u * c + 1u] = inverseSqrt(var_ + p.eps);
+        sm[p.stat_off + 2u * c] = Store(mean);
+        sm[p.stat_off + 2u * c + 1u] = Store(inverseSqrt(var_ + p.eps));
     }
 }
 
@@ -135,11 +139,11 @@ fn ema_softmax2(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation
         let c = k * p.cg + j;
         var s = 0.0;
         for (var i = lid; i < n; i += 256u) {
-            s += x2[c * n + i];
+            s += f32(x2[c * n + i]);
         }
         let m = wg_sum(s, lid) / f32(n);
         if (lid == 0u) {
-            sm[p.s2_off + c] = m;
+            sm[p.s2_off + c] = Store(m);
         }
     }
     if (lid == 0u) {
@@ -151,16 +155,16 @@ fn ema_softmax2(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation
 fn group_softmax(k: u32) {
     var mx = -3.4028235e38;
     for (var j = 0u; j < p.cg; j++) {
-        mx = max(mx, sm[p.s2_off + k * p.cg + j]);
+        mx = max(mx, f32(sm[p.s2_off + k * p.cg + j]));
     }
     var tot = 0.0;
     for (var j = 0u; j < p.cg; j++) {
-        let e = exp(sm[p.s2_off + k * p.cg + j] - mx);
-        sm[p.s2_off + k * p.cg + j] = e;
+        let e = exp(f32(sm[p.s2_off + k * p.cg + j]) - mx);
+        sm[p.s2_off + k * p.cg + j] = Store(e);
         tot += e;
     }
     for (var j = 0u; j < p.cg; j++) {
-        sm[p.s2_off + k * p.cg + j] /= tot;
+        sm[p.s2_off + k * p.cg + j] = Store(f32(sm[p.s2_off + k * p.cg + j]) / tot);
     }
 }
 
@@ -179,13 +183,13 @@ fn ema_out(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
     var wm = 0.0;
     for (var j = 0u; j < p.cg; j++) {
         let c = k * p.cg + j;
-        let x1 = (gated(c, pix) - sm[p.stat_off + 2u * c]) * sm[p.stat_off + 2u * c + 1u] * consts[j] + consts[p.cg + j];
-        wm += consts[2u * p.cg + j] * x2[c * n + pix] + sm[p.s2_off + c] * x1;
+        let x1 = (gated(c, pix) - f32(sm[p.stat_off + 2u * c])) * f32(sm[p.stat_off + 2u * c + 1u]) * consts[j] + consts[p.cg + j];
+        wm += consts[2u * p.cg + j] * f32(x2[c * n + pix]) + f32(sm[p.s2_off + c]) * x1;
     }
     let gate = sigmoid(wm);
     for (var j = 0u; j < p.cg; j++) {
         let c = k * p.cg + j;
-        y[p.y_off + c * n + pix] = x[p.x_off + c * n + pix] * gate;
+        y[p.y_off + c * n + pix] = Store(f32(x[p.x_off + c * n + pix]) * gate);
     }
 }
 
@@ -299,7 +303,7 @@ fn ema_softmax2_q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
         }
         let m = wg_sum(s, lid) / f32(4u * nq);
         if (lid == 0u) {
-            sm[p.s2_off + c] = m;
+            sm[p.s2_off + c] = Store(m);
         }
     }
     if (lid == 0u) {

@@ -11,9 +11,12 @@ struct Params {
     eps: f32, _p0: u32, _p1: u32, _p2: u32,
 }
 
+// Activations in the storage precision (src/gpu/device_table.rs).
+alias Store = f32;
+
 @group(0) @binding(0) var<uniform> p: Params;
-@group(0) @binding(1) var<storage, read_write> x: array<f32>;
-@group(0) @binding(2) var<storage, read_write> y: array<f32>;
+@group(0) @binding(1) var<storage, read_write> x: array<Store>;
+@group(0) @binding(2) var<storage, read_write> y: array<Store>;
 
 @compute @workgroup_size(64)
 fn ln_channels(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
@@ -24,16 +27,16 @@ fn ln_channels(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workg
     let base = p.x_off + i;
     var s = 0.0;
     for (var c = 0u; c < p.c; c++) {
-        s += x[base + c * p.plane];
+        s += f32(x[base + c * p.plane]);
     }
     let mean = s / f32(p.c);
     var v = 0.0;
     for (var c = 0u; c < p.c; c++) {
-        let d = x[base + c * p.plane] - mean;
+        let d = f32(x[base + c * p.plane]) - mean;
         v += d * d;
     }
     let rstd = inverseSqrt(v / f32(p.c) + p.eps);
     for (var c = 0u; c < p.c; c++) {
-        y[p.y_off + i + c * p.plane] = (x[base + c * p.plane] - mean) * rstd;
+        y[p.y_off + i + c * p.plane] = Store((f32(x[base + c * p.plane]) - mean) * rstd);
     }
 }

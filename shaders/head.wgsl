@@ -15,10 +15,13 @@ struct Params {
     box_off: u32, cls_off: u32, mc_off: u32, out_off: u32,
 }
 
+// The inputs are activations in the storage precision; output0 is f32 in every precision.
+alias Store = f32;
+
 @group(0) @binding(0) var<uniform> p: Params;
-@group(0) @binding(1) var<storage, read_write> box: array<f32>;
-@group(0) @binding(2) var<storage, read_write> cls: array<f32>;
-@group(0) @binding(3) var<storage, read_write> mc: array<f32>;
+@group(0) @binding(1) var<storage, read_write> box: array<Store>;
+@group(0) @binding(2) var<storage, read_write> cls: array<Store>;
+@group(0) @binding(3) var<storage, read_write> mc: array<Store>;
 @group(0) @binding(4) var<storage, read_write> out: array<f32>;
 
 // Expected bin index under softmax over the reg_max logits of one side (max-subtracted).
@@ -26,12 +29,12 @@ fn dfl(side: u32, i: u32, plane: u32) -> f32 {
     let base = p.box_off + side * p.reg_max * plane + i;
     var m = -3.4028235e38;
     for (var k = 0u; k < p.reg_max; k++) {
-        m = max(m, box[base + k * plane]);
+        m = max(m, f32(box[base + k * plane]));
     }
     var s = 0.0;
     var e = 0.0;
     for (var k = 0u; k < p.reg_max; k++) {
-        let z = exp(box[base + k * plane] - m);
+        let z = exp(f32(box[base + k * plane]) - m);
         s += z;
         e += z * f32(k);
     }
@@ -62,9 +65,9 @@ fn decode(@builtin(global_invocation_id) gid: vec3<u32>) {
     out[o + 2u * at] = (x2 - x1) * p.stride;
     out[o + 3u * at] = (y2 - y1) * p.stride;
     for (var c = 0u; c < p.nc; c++) {
-        out[o + (4u + c) * at] = sigmoid(cls[p.cls_off + c * plane + i]);
+        out[o + (4u + c) * at] = sigmoid(f32(cls[p.cls_off + c * plane + i]));
     }
     for (var c = 0u; c < p.nm; c++) {
-        out[o + (4u + p.nc + c) * at] = mc[p.mc_off + c * plane + i];
+        out[o + (4u + p.nc + c) * at] = f32(mc[p.mc_off + c * plane + i]);
     }
 }

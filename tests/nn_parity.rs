@@ -3,10 +3,18 @@
 //! `scripts/make-fixtures.sh`). Tolerances (docs/design.md §3.4): boxes ≤ 0.05 px,
 //! class scores ≤ 1e-3, mask coefficients and protos ≤ 1e-3 relative to the largest reference
 //! magnitude of the tensor. Run with `--nocapture` to see the figures.
+//!
+//! The same checks run on the gpu kernel table (forced on lavapipe) in f32 with the same
+//! tolerances.
 use safetensors::SafeTensors;
 use std::path::PathBuf;
-use tapvision::gpu::Gpu;
+use tapvision::gpu::{Gpu, GpuOptions, KernelTable, Precision};
 use tapvision::nn::Network;
+
+fn table_gpu(precision: Precision) -> Gpu {
+    Gpu::with_options(&GpuOptions { kernels: Some(KernelTable::Gpu), precision, ..Default::default() })
+        .expect("a Vulkan adapter (with SHADER_F16 for f16)")
+}
 
 fn fixture(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/nn").join(name)
@@ -30,7 +38,11 @@ fn row_stats(ours: &[f32], want: &[f32], a: usize, r0: usize, r1: usize) -> (f32
 
 /// Run one model on each of its fixture sizes and check every output group.
 fn parity(model: &str, sizes: &[&str]) {
-    let gpu = Gpu::new().expect("a Vulkan adapter");
+    parity_on(&Gpu::new().expect("a Vulkan adapter"), model, sizes);
+}
+
+fn parity_on(gpu: &Gpu, model: &str, sizes: &[&str]) {
+    let gpu = gpu.clone();
     let mut net = Network::load(&gpu, &fixture(&format!("{model}.safetensors"))).unwrap();
     let nc = net.meta().nc as usize;
     for size in sizes {
@@ -111,4 +123,19 @@ fn session_rejects_bad_sizes_and_is_cached() {
     let m = net.meta();
     assert_eq!((m.nc, m.nm, m.strides.clone(), m.proto_stride), (4, 32, vec![8, 16, 32], Some(4)));
     assert_eq!(m.names, vec!["tapped_area", "trunk", "start_area", "end_area"]);
+}
+
+#[test]
+fn gpu_table_f32_yolov8n_seg_nc4() {
+    parity_on(&table_gpu(Precision::F32), "v8nseg_nc4", &["192x256", "320x192"]);
+}
+
+#[test]
+fn gpu_table_f32_yolov8n_seg_p2_nc4() {
+    parity_on(&table_gpu(Precision::F32), "v8nseg_p2_nc4", &["96x160"]);
+}
+
+#[test]
+fn gpu_table_f32_yolov8n_rubber_nc4() {
+    parity_on(&table_gpu(Precision::F32), "rubber_nc4", &["192x256", "320x192"]);
 }

@@ -1,26 +1,46 @@
 //! Every WGSL file (with its includes expanded) parses and validates with naga, so a broken
-//! kernel fails here with its name rather than deep inside a pipeline build.
+//! kernel fails here with its name rather than deep inside a pipeline build; so does the f16
+//! variant of every file that has one (`alias Store = f32;`, src/gpu/device_table.rs).
+use tapvision::gpu::{store_variant, Precision, STORE_F32};
+
 #[test]
 fn every_shader_validates() {
     let mut failures = Vec::new();
     let mut count = 0;
+    let mut f16_count = 0;
     for name in tapvision::gpu::shader_names() {
         if name.starts_with("include/") {
             continue; // fragments: validated as part of the files that include them
         }
-        count += 1;
-        let src = tapvision::gpu::shader_source(name).unwrap();
-        match naga::front::wgsl::parse_str(&src) {
-            Err(e) => failures.push(format!("{name}: {}", e.emit_to_string(&src))),
-            Ok(module) => {
-                let mut v =
-                    naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all());
-                if let Err(e) = v.validate(&module) {
-                    failures.push(format!("{name}: {}", e.emit_to_string(&src)));
-                }
+        let f32_src = tapvision::gpu::shader_source(name).unwrap();
+        let mut variants = vec![(name.to_string(), f32_src.clone())];
+        if f32_src.contains(STORE_F32) {
+            f16_count += 1;
+            match store_variant(name, f32_src, Precision::F16) {
+                Ok(src) => variants.push((format!("{name} (f16)"), src)),
+                Err(e) => failures.push(format!("{name}: {e}")),
             }
+        }
+        for (name, src) in variants {
+            count += 1;
+            validate(&name, &src, &mut failures);
         }
     }
     assert!(count > 0);
+    // resample, head, focal, ema and the gpu table's convolutions at least
+    assert!(f16_count >= 4, "only {f16_count} shaders have an f16 variant");
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+fn validate(name: &str, src: &str, failures: &mut Vec<String>) {
+    match naga::front::wgsl::parse_str(src) {
+        Err(e) => failures.push(format!("{name}: {}", e.emit_to_string(src))),
+        Ok(module) => {
+            let mut v =
+                naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all());
+            if let Err(e) = v.validate(&module) {
+                failures.push(format!("{name}: {}", e.emit_to_string(src)));
+            }
+        }
+    }
 }

@@ -11,7 +11,6 @@
 use super::info::parse_imgsz;
 use super::values::int_in;
 use crate::gpu::profiler::Profiler;
-use crate::gpu::Gpu;
 use crate::nn::Network;
 use crate::{Error, Result};
 use std::path::PathBuf;
@@ -38,6 +37,8 @@ pub struct Args {
     /// Rows of the per-layer table in the text report (slowest first; 0 = all).
     #[arg(long, default_value_t = 15)]
     pub top: usize,
+    #[command(flatten)]
+    pub device: super::values::DeviceArgs,
 }
 
 #[derive(serde::Serialize)]
@@ -92,7 +93,7 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(p) = args.json.as_ref().filter(|p| p.as_os_str() != "-") {
         super::outputs::refuse_overwriting_inputs(std::slice::from_ref(&args.weights), std::slice::from_ref(p))?;
     }
-    let gpu = Gpu::new()?;
+    let gpu = args.device.open()?;
     let mut net = Network::load(&gpu, &args.weights)?;
     // Everything allocated so far is the uploaded weights, in every layout the kernels read.
     let weights_uploaded = gpu.allocated().bytes;

@@ -37,6 +37,8 @@ pub struct Args {
     /// Per-slice centre model of the trunk skeleton.
     #[arg(long, value_enum, default_value = "ellipse")]
     pub fit: FitMethod,
+    #[command(flatten)]
+    pub device: super::values::DeviceArgs,
 }
 
 /// One pass (network or ground truth) over one frame.
@@ -91,7 +93,7 @@ pub fn run(args: Args) -> Result<()> {
             "bundled model not found (run the demo from the repository root, or give --weights)",
         ));
     }
-    let gpu = Gpu::new()?;
+    let gpu = args.device.open()?;
     let mut detector = Detector::new(
         &gpu,
         &args.weights,

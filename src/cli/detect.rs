@@ -5,7 +5,6 @@ use super::outputs;
 use super::values::{f32_in, imgsz_range, int_in};
 use crate::detect::nms::MAX_NMS;
 use crate::detect::{overlay, DetectOptions, DetectionsJson, Detector, PostOptions, StageTimings};
-use crate::gpu::Gpu;
 use crate::{Error, Result};
 use std::path::{Path, PathBuf};
 
@@ -49,6 +48,8 @@ pub struct Args {
     /// Don't write overlay pictures.
     #[arg(long)]
     pub no_overlay: bool,
+    #[command(flatten)]
+    pub device: super::values::DeviceArgs,
 }
 
 /// Image files named by the arguments: files as given, folders expanded to their PNG/JPEG
@@ -164,7 +165,7 @@ pub fn run(args: Args) -> Result<()> {
     let inputs: Vec<PathBuf> = images.iter().cloned().chain([args.weights.clone()]).collect();
     let writes: Vec<PathBuf> = images.iter().flat_map(|p| outputs_of(&args, p)).collect();
     outputs::refuse_overwriting_inputs(&inputs, &writes)?;
-    let gpu = Gpu::new()?;
+    let gpu = args.device.open()?;
     let opts = DetectOptions {
         imgsz: args.imgsz,
         square: args.square,

@@ -3,7 +3,6 @@
 //! (f32 [1,3,H,W], 0..1, H and W multiples of 32), writes `output0` (f32 [1, 4+nc+nm, A]) and,
 //! for segmentation models, `output1` (f32 protos [1, nm, H/s, W/s]) — ultralytics' export-mode
 //! outputs.
-use crate::gpu::Gpu;
 use crate::nn::{Network, WeightFile};
 use crate::{Error, Result};
 use safetensors::{Dtype, SafeTensors};
@@ -20,6 +19,8 @@ pub struct Args {
     /// Output safetensors to write (`output0`, and `output1` for segmentation models).
     #[arg(long)]
     pub output: PathBuf,
+    #[command(flatten)]
+    pub device: super::values::DeviceArgs,
 }
 
 /// Read tensor `images` [1,3,H,W] (f32, or f16 widened) from a safetensors file.
@@ -84,7 +85,7 @@ pub fn run(args: Args) -> Result<()> {
     let name = args.weights.display().to_string();
     let file = WeightFile::parse(&crate::files::read_file(&args.weights)?, &name)?;
     crate::nn::check_file(&file, &name)?;
-    let gpu = Gpu::new()?;
+    let gpu = args.device.open()?;
     let mut net = Network::from_weights(&gpu, &file, &name)?;
     drop(file);
     let out = net.forward(&images, h, w)?;

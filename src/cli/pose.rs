@@ -132,6 +132,8 @@ pub struct Args {
     /// with `translation_mm` or `translation_m` (docs/geometry.md, "Robot frame").
     #[arg(long, value_name = "T.json")]
     pub base_from_camera: Option<PathBuf>,
+    #[command(flatten)]
+    pub device: super::values::DeviceArgs,
 }
 
 impl Args {
@@ -338,7 +340,7 @@ pub fn run(args: Args) -> Result<Outcome> {
     opts.validate()?;
     check_outputs(&args, &frames, args.color.is_some())?;
     let base = args.base_from_camera.as_ref().map(BaseFromCamera::load).transpose()?;
-    let gpu = Gpu::new()?;
+    let gpu = args.device.open()?;
     // One solver for all frames: the trunk cloud's GPU buffers are made once per rig.
     let mut solver = FrameSolver::default();
     // One detector for all frames: weights uploaded once, per-size plans reused.

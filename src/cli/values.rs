@@ -97,3 +97,25 @@ pub fn fraction_or_ratio(s: &str) -> Result<f64, String> {
     }
     Ok(f)
 }
+
+/// The device options every command that runs the network takes.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct DeviceArgs {
+    /// Storage precision of activations and weights on the GPU: `f32`, or `f16` (f32
+    /// accumulation; needs 16-bit shader floats and the gpu kernel table). Default:
+    /// TAPVISION_PRECISION, else f32.
+    #[arg(long, value_parser = parse_precision)]
+    pub precision: Option<crate::gpu::Precision>,
+}
+
+fn parse_precision(s: &str) -> Result<crate::gpu::Precision, String> {
+    crate::gpu::Precision::parse(s).map_err(|e| e.to_string())
+}
+
+impl DeviceArgs {
+    /// Open the adapter with these options over the environment's (`TAPVISION_ADAPTER`,
+    /// `TAPVISION_KERNELS`, `TAPVISION_PRECISION`).
+    pub fn open(&self) -> crate::Result<crate::gpu::Gpu> {
+        crate::gpu::Gpu::with_options(&crate::gpu::GpuOptions::from_env()?.with_precision(self.precision))
+    }
+}

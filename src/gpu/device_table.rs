@@ -87,10 +87,8 @@ const GPU_TABLE_WORKGROUP_BYTES: u32 = 16 * 1024;
 /// | discrete, integrated or virtual GPU with 256 invocations and 16 KiB of workgroup memory | `gpu` |
 /// | anything else | `lavapipe` (its kernels ask least of the device) |
 pub fn choose_table(kind: wgpu::DeviceType, limits: &wgpu::Limits) -> KernelTable {
-    let gpu_like = matches!(
-        kind,
-        wgpu::DeviceType::DiscreteGpu | wgpu::DeviceType::IntegratedGpu | wgpu::DeviceType::VirtualGpu
-    );
+    let gpu_like =
+        matches!(kind, wgpu::DeviceType::DiscreteGpu | wgpu::DeviceType::IntegratedGpu | wgpu::DeviceType::VirtualGpu);
     let fits = limits.max_compute_invocations_per_workgroup >= GPU_TABLE_INVOCATIONS
         && limits.max_compute_workgroup_size_x >= 16
         && limits.max_compute_workgroup_size_y >= 16

@@ -5,7 +5,7 @@ use super::conv::{octet_plane, workgroup_size_for, ConvShape, QuadUniform};
 use super::{bytes_of, check_shape, check_view, model_err};
 use crate::error::Result;
 use crate::gpu::shader_types::include::quad_acc;
-use crate::gpu::{Dispatch, Gpu, Kernel, Tensor};
+use crate::gpu::{Dispatch, Gpu, Kernel, KernelTable, Tensor};
 
 /// Transposed-conv weights on the GPU, repacked per block of 4 output channels.
 pub struct ConvTWeights {
@@ -91,9 +91,20 @@ pub trait ConvTKernel: Sync {
 /// Fastest first; [`ConvTPixel`] runs anything.
 pub const CONVT_KERNELS: &[&dyn ConvTKernel] = &[&ConvTRowOctet, &ConvTRowQuad, &ConvTPixel];
 
+/// The gpu table's transposed conv: one output patch per invocation, in either precision.
+pub const GPU_CONVT_KERNELS: &[&dyn ConvTKernel] = &[&ConvTPixel];
+
+/// The table of transposed-conv kernels this device runs.
+pub fn convt_kernels_for(gpu: &Gpu) -> &'static [&'static dyn ConvTKernel] {
+    match gpu.kernel_table() {
+        KernelTable::Lavapipe => CONVT_KERNELS,
+        KernelTable::Gpu => GPU_CONVT_KERNELS,
+    }
+}
+
 /// `y[co, 2i+ky, 2j+kx] = b[co] + sum_ci x[ci, i, j] W[ci, co, ky, kx]`; `y` is `[c_out, 2h, 2w]`.
 pub fn conv_transpose2x2(gpu: &Gpu, label: &str, x: &Tensor, w: &ConvTWeights, y: &Tensor) -> Result<Vec<Dispatch>> {
-    conv_transpose2x2_with(gpu, label, x, w, y, CONVT_KERNELS)
+    conv_transpose2x2_with(gpu, label, x, w, y, convt_kernels_for(gpu))
 }
 
 /// [`conv_transpose2x2`] with the first kernel of `kernels` that supports the problem.

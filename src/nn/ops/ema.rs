@@ -4,7 +4,7 @@
 //! (G groups sharing one set of weights, replicated at upload); the rest is `shaders/ema.wgsl`.
 use super::{bytes_of, check_shape, check_view, conv2d, model_err, upload_conv, Act, ConvParams, ConvWeights};
 use crate::error::Result;
-use crate::gpu::{groups_1d, Dispatch, Gpu, Kernel, Tensor};
+use crate::gpu::{groups_1d, Dispatch, Gpu, Kernel, KernelTable, Tensor};
 
 /// GroupNorm eps (PyTorch default) used by EMA.
 pub const EMA_GN_EPS: f32 = 1e-5;
@@ -97,8 +97,8 @@ pub fn ema(gpu: &Gpu, label: &str, x: &Tensor, w: &EmaWeights, y: &Tensor) -> Re
     let (pool_off, gate_off) = (0, c * hw1);
     let stat_off = 2 * c * hw1;
     let s2_off = stat_off + 2 * c;
-    let sm = gpu.storage(&format!("{label}.small"), (s2_off + c) as u64 * 4);
-    let x2 = Tensor::new(gpu.storage(&format!("{label}.x2"), (c * n) as u64 * 4), 0, x.shape);
+    let sm = gpu.storage(&format!("{label}.small"), gpu.store_len((s2_off + c) as u64));
+    let x2 = Tensor::new(gpu.storage(&format!("{label}.x2"), gpu.store_len((c * n) as u64)), 0, x.shape);
     let u = EmaUniform {
         c,
         h,
@@ -119,7 +119,11 @@ pub fn ema(gpu: &Gpu, label: &str, x: &Tensor, w: &EmaWeights, y: &Tensor) -> Re
     // The quad variants where rows are whole quads at quad offsets (ema.wgsl): every pass with
     // a quarter of the loads. The small buffer's gate rows then start on quads too (h + w is a
     // multiple of 4).
-    let quads = h % 4 == 0 && wd % 4 == 0 && x.offset.is_multiple_of(4) && y.offset.is_multiple_of(4);
+    let quads = gpu.kernel_table() == KernelTable::Lavapipe
+        && h % 4 == 0
+        && wd % 4 == 0
+        && x.offset.is_multiple_of(4)
+        && y.offset.is_multiple_of(4);
     let (sfx, pool_items, out_items) =
         if quads { ("_q", c * h + c * wd / 4, w.groups * n / 4) } else { ("", c * hw1, w.groups * n) };
     let entry = |name: &str| format!("{name}{sfx}");

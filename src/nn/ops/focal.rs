@@ -115,7 +115,7 @@ pub fn focal_next(gpu: &Gpu, label: &str, x: &Tensor, w: &FocalWeights, y: &Tens
     check_view(label, "input", x)?;
     check_shape(label, "output", y, x.shape)?;
     let [c, h, wd] = x.shape;
-    let n = (c * h * wd) as u64 * 4;
+    let n = gpu.store_len((c * h * wd) as u64);
     let s1 = Tensor::new(gpu.storage(&format!("{label}.scratch1"), n), 0, x.shape);
     let s2 = Tensor::new(gpu.storage(&format!("{label}.scratch2"), n), 0, x.shape);
     let hid = Tensor::new(gpu.storage(&format!("{label}.hidden"), 4 * n), 0, [4 * c, h, wd]);
