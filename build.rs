@@ -391,7 +391,7 @@ fn generate(gen: &mut Gen, families: &[String], texts: &BTreeMap<String, String>
     for family in families {
         let mut src = String::new();
         let mut origins = Vec::new();
-        wgsl_include::expand(family, &lookup, &mut src, &mut Vec::new(), &mut origins)
+        wgsl_include::expand(family, &[], &lookup, &mut src, &mut Vec::new(), &mut origins)
             .unwrap_or_else(|e| panic!("shaders/{family}.wgsl: {e}"));
         gen.family(family, &src, &origins);
     }

@@ -88,9 +88,31 @@ fn gated(c: u32, pix: u32) -> f32 {
     return f32(x[p.x_off + c * p.h * p.w + pix]) * gy * gx;
 }
 
-// Workgroup-wide sum of 256 partial values (tree reduction in workgroup memory).
+// Workgroup-wide sum of 256 partial values. With subgroup operations (gpu table, `subgroups`):
+// each subgroup adds its lanes in registers, one barrier, then every invocation adds the few
+// subgroup partials; without them a tree in workgroup memory (8 barriers).
 var<workgroup> red: array<f32, 256>;
 
+//#if subgroups
+// Set by each entry point that reduces, from its subgroup builtins.
+var<private> sg_lane: u32;
+var<private> sg_id: u32;
+var<private> n_sg: u32;
+
+fn wg_sum(v: f32, lid: u32) -> f32 {
+    let part = subgroupAdd(v);
+    if (sg_lane == 0u) {
+        red[sg_id] = part;
+    }
+    workgroupBarrier();
+    var t = 0.0;
+    for (var i = 0u; i < n_sg; i++) {
+        t += red[i];
+    }
+    workgroupBarrier();
+    return t;
+}
+//#else
 fn wg_sum(v: f32, lid: u32) -> f32 {
     red[lid] = v;
     workgroupBarrier();
@@ -104,11 +126,25 @@ fn wg_sum(v: f32, lid: u32) -> f32 {
     workgroupBarrier();
     return r;
 }
+//#endif
 
 // Per-channel GroupNorm statistics of the gated tensor: one workgroup per channel, 256 lanes
 // striding over h·w (the reductions are long: up to 160·160 = 25600 values at P2 for 640).
 @compute @workgroup_size(256)
-fn ema_gn_stats(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid3: vec3<u32>) {
+fn ema_gn_stats(
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(local_invocation_id) lid3: vec3<u32>,
+//#if subgroups
+    @builtin(subgroup_invocation_id) lane: u32,
+    @builtin(subgroup_id) sid: u32,
+    @builtin(num_subgroups) nsg: u32,
+//#endif
+) {
+//#if subgroups
+    sg_lane = lane;
+    sg_id = sid;
+    n_sg = nsg;
+//#endif
     let c = wid.x;
     let lid = lid3.x;
     let n = p.h * p.w;
@@ -131,7 +167,20 @@ fn ema_gn_stats(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation
 
 // Per group: the channel means of x2, then their softmax. One workgroup per group.
 @compute @workgroup_size(256)
-fn ema_softmax2(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid3: vec3<u32>) {
+fn ema_softmax2(
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(local_invocation_id) lid3: vec3<u32>,
+//#if subgroups
+    @builtin(subgroup_invocation_id) lane: u32,
+    @builtin(subgroup_id) sid: u32,
+    @builtin(num_subgroups) nsg: u32,
+//#endif
+) {
+//#if subgroups
+    sg_lane = lane;
+    sg_id = sid;
+    n_sg = nsg;
+//#endif
     let k = wid.x;
     let lid = lid3.x;
     let n = p.h * p.w;
@@ -277,7 +326,20 @@ fn gated_part_q(c: u32, lid: u32, mean: f32, squares: bool) -> f32 {
 
 // ema_gn_stats on quads: one workgroup per channel, 256 lanes striding over its quads.
 @compute @workgroup_size(256)
-fn ema_gn_stats_q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid3: vec3<u32>) {
+fn ema_gn_stats_q(
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(local_invocation_id) lid3: vec3<u32>,
+//#if subgroups
+    @builtin(subgroup_invocation_id) lane: u32,
+    @builtin(subgroup_id) sid: u32,
+    @builtin(num_subgroups) nsg: u32,
+//#endif
+) {
+//#if subgroups
+    sg_lane = lane;
+    sg_id = sid;
+    n_sg = nsg;
+//#endif
     let c = wid.x;
     let lid = lid3.x;
     let n = f32(p.h * p.w);
@@ -291,7 +353,20 @@ fn ema_gn_stats_q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
 
 // ema_softmax2 with the channel means of x2 summed over quads.
 @compute @workgroup_size(256)
-fn ema_softmax2_q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid3: vec3<u32>) {
+fn ema_softmax2_q(
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(local_invocation_id) lid3: vec3<u32>,
+//#if subgroups
+    @builtin(subgroup_invocation_id) lane: u32,
+    @builtin(subgroup_id) sid: u32,
+    @builtin(num_subgroups) nsg: u32,
+//#endif
+) {
+//#if subgroups
+    sg_lane = lane;
+    sg_id = sid;
+    n_sg = nsg;
+//#endif
     let k = wid.x;
     let lid = lid3.x;
     let nq = (p.h * p.w) >> 2u;

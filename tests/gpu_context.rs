@@ -33,3 +33,64 @@ fn adapter_selection_by_name_reports_choices() {
     let err = Gpu::with_adapter(Some("surely-no-such-adapter-xyz")).err().expect("must fail").to_string();
     assert!(err.contains("available"), "{err}");
 }
+
+#[test]
+fn lavapipe_runs_its_own_table_unless_the_gpu_table_is_forced() {
+    use tapvision::gpu::{GpuOptions, KernelTable, Precision};
+    let forced = |kernels, precision| Gpu::with_options(&GpuOptions { kernels, precision, ..Default::default() });
+    let gpu = forced(None, Precision::F32).unwrap();
+    if gpu.info.device_type == wgpu::DeviceType::Cpu {
+        assert_eq!(gpu.kernel_table(), KernelTable::Lavapipe);
+        assert!(gpu.shader_flags().is_empty(), "lavapipe's table keeps today's kernels: no subgroup variants");
+    }
+    let g = forced(Some(KernelTable::Gpu), Precision::F32).unwrap();
+    assert_eq!(g.kernel_table(), KernelTable::Gpu);
+    assert!(g.describe().contains("gpu kernels, f32"), "{}", g.describe());
+    // f16 on the lavapipe table is refused with a reason, not run with f32 kernels
+    let e = forced(Some(KernelTable::Lavapipe), Precision::F16).err().expect("must refuse").to_string();
+    assert!(e.contains("f16") && e.contains("gpu kernel table"), "{e}");
+}
+
+#[test]
+fn the_table_follows_the_adapter_type_and_limits() {
+    use tapvision::gpu::{choose_table, KernelTable};
+    use wgpu::DeviceType::*;
+    let roomy = wgpu::Limits::default(); // 256 invocations, 16 KiB of workgroup memory
+    assert_eq!(choose_table(Cpu, &roomy), KernelTable::Lavapipe);
+    for t in [DiscreteGpu, IntegratedGpu, VirtualGpu] {
+        assert_eq!(choose_table(t, &roomy), KernelTable::Gpu, "{t:?}");
+    }
+    assert_eq!(choose_table(Other, &roomy), KernelTable::Lavapipe);
+    let small = wgpu::Limits { max_compute_workgroup_storage_size: 8192, ..wgpu::Limits::default() };
+    assert_eq!(choose_table(DiscreteGpu, &small), KernelTable::Lavapipe, "too little workgroup memory");
+    let narrow = wgpu::Limits { max_compute_invocations_per_workgroup: 128, ..wgpu::Limits::default() };
+    assert_eq!(choose_table(IntegratedGpu, &narrow), KernelTable::Lavapipe);
+}
+
+#[test]
+fn precision_and_table_names_parse_and_bad_ones_are_named() {
+    use tapvision::gpu::{KernelTable, Precision};
+    assert_eq!(Precision::parse("f16").unwrap(), Precision::F16);
+    assert_eq!(Precision::parse("fp32").unwrap(), Precision::F32);
+    assert!(Precision::parse("bf16").unwrap_err().to_string().contains("f32 or f16"));
+    assert_eq!(KernelTable::parse("gpu").unwrap(), KernelTable::Gpu);
+    assert!(KernelTable::parse("cuda").unwrap_err().to_string().contains("lavapipe or gpu"));
+}
+
+#[test]
+fn f16_storage_round_trips_through_a_buffer() {
+    use tapvision::gpu::{GpuOptions, KernelTable, Precision};
+    let g = Gpu::with_options(&GpuOptions {
+        kernels: Some(KernelTable::Gpu),
+        precision: Precision::F16,
+        ..Default::default()
+    })
+    .expect("lavapipe offers SHADER_F16");
+    let v: Vec<f32> = (0..1001).map(|i| i as f32 * 0.37 - 90.0).collect();
+    let buf = g.storage_store("v", &v);
+    assert_eq!(buf.size(), 2016, "1001 halves, rounded up to 32 bytes");
+    let back = g.read_store(&buf, 3, 997).unwrap();
+    for (i, (&a, &b)) in v[3..1000].iter().zip(&back).enumerate() {
+        assert!((a - b).abs() <= a.abs() * 4.9e-4 + 1e-7, "element {}: {a} stored as {b}", i + 3);
+    }
+}

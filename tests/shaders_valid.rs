@@ -1,7 +1,8 @@
 //! Every WGSL file (with its includes expanded) parses and validates with naga, so a broken
 //! kernel fails here with its name rather than deep inside a pipeline build; so does the f16
-//! variant of every file that has one (`alias Store = f32;`, src/gpu/device_table.rs).
-use tapvision::gpu::{store_variant, Precision, STORE_F32};
+//! variant of every file that has one (`alias Store = f32;`, src/gpu/device_table.rs), and the
+//! variant with every device flag (`//#if subgroups` blocks).
+use tapvision::gpu::{shader_source_for, store_variant, Precision, SHADER_FLAGS, STORE_F32};
 
 #[test]
 fn every_shader_validates() {
@@ -12,13 +13,21 @@ fn every_shader_validates() {
         if name.starts_with("include/") {
             continue; // fragments: validated as part of the files that include them
         }
-        let f32_src = tapvision::gpu::shader_source(name).unwrap();
-        let mut variants = vec![(name.to_string(), f32_src.clone())];
-        if f32_src.contains(STORE_F32) {
-            f16_count += 1;
-            match store_variant(name, f32_src, Precision::F16) {
-                Ok(src) => variants.push((format!("{name} (f16)"), src)),
-                Err(e) => failures.push(format!("{name}: {e}")),
+        let mut variants = Vec::new();
+        // the plain source, and with every device flag (`//#if FLAG` blocks)
+        let plain = tapvision::gpu::shader_source(name).unwrap();
+        let flagged = shader_source_for(name, SHADER_FLAGS).unwrap();
+        if flagged != plain {
+            variants.push((format!("{name} ({})", SHADER_FLAGS.join(", ")), flagged));
+        }
+        variants.insert(0, (name.to_string(), plain));
+        for (label, src) in variants.clone() {
+            if src.contains(STORE_F32) {
+                f16_count += 1;
+                match store_variant(name, src, Precision::F16) {
+                    Ok(src) => variants.push((format!("{label} (f16)"), src)),
+                    Err(e) => failures.push(format!("{label}: {e}")),
+                }
             }
         }
         for (name, src) in variants {

@@ -26,7 +26,7 @@ pub use device_table::{
 };
 pub use kernel::Kernel;
 pub use shader_types::{FieldLayout, ShaderOverrides, StructLayout};
-pub use shaders::{shader_names, shader_source};
+pub use shaders::{shader_names, shader_source, shader_source_for, SHADER_FLAGS};
 pub use tensor::{Dispatch, Tensor};
 
 use crate::error::{Error, Result};
@@ -152,6 +152,7 @@ impl Gpu {
         let optional = wgpu::Features::TIMESTAMP_QUERY
             | wgpu::Features::TIMESTAMP_QUERY_INSIDE_ENCODERS
             | wgpu::Features::SHADER_F16
+            | wgpu::Features::SUBGROUP
             | wgpu::Features::SHADER_INT64;
         let mut features = adapter.features() & optional;
         // TAPVISION_NO_INT64=1 runs the kernels a device without 64-bit shader integers runs
@@ -206,6 +207,17 @@ impl Gpu {
             self.kernels.name(),
             self.precision.name()
         )
+    }
+
+    /// The preprocessor flags of this device's shaders (`//#if FLAG`): `subgroups` where the
+    /// gpu table runs on a device with subgroup operations.
+    pub fn shader_flags(&self) -> Vec<&'static str> {
+        let subgroups = self.kernels == KernelTable::Gpu && self.features.contains(wgpu::Features::SUBGROUP);
+        if subgroups {
+            vec!["subgroups"]
+        } else {
+            vec![]
+        }
     }
 
     /// The kernel table this device runs.
@@ -270,7 +282,7 @@ impl Gpu {
         if let Some(m) = modules.get(family) {
             return Ok(m.clone());
         }
-        let src = store_variant(family, shader_source(family)?, self.precision)?;
+        let src = store_variant(family, shader_source_for(family, &self.shader_flags())?, self.precision)?;
         // Every kernel guards its own indices; naga's extra bounds checks cost a lot on lavapipe.
         // TAPVISION_CHECKED_SHADERS=1 turns them back on for debugging.
         let checked = std::env::var("TAPVISION_CHECKED_SHADERS").is_ok_and(|v| v == "1");
