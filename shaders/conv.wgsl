@@ -2,7 +2,9 @@
 // epilogue: bias, activation, optional residual add (after the activation, as ultralytics'
 // Bottleneck), written into a channel slice of a larger output (Concat costs nothing).
 //
-// Layouts: x, res, y are CHW f32 views (element offsets in the uniform, whole buffers bound).
+// Layouts: x, res, y are CHW views in the storage precision (`Store`, include/conv_bindings:
+// f32, or f16 on the gpu kernel table; accumulation is f32 either way), element offsets in the
+// uniform, whole buffers bound.
 // Weights are repacked at upload into blocks of 4 output channels:
 //   wts[((cob * cin_pg + ci) * kh + ky) * kw + kx] = vec4(W[4cob+0..4cob+3, ci, ky, kx])
 // (zero-padded past c_out), bias[cob] = vec4(b[4cob..4cob+3]).
@@ -30,7 +32,7 @@ struct Params {
 // x[row_base + ix], or 0 outside [0, w): the index is clamped so nothing is read out of range.
 fn ldx(row_base: u32, ix: i32) -> f32 {
     let inside = ix >= 0 && ix < i32(p.shape.w);
-    let v = x[row_base + u32(clamp(ix, 0, i32(p.shape.w) - 1))];
+    let v = f32(x[row_base + u32(clamp(ix, 0, i32(p.shape.w) - 1))]);
     return select(0.0, v, inside);
 }
 
@@ -42,9 +44,9 @@ fn store(co: u32, oy: u32, ox: u32, v: f32) {
     let pix = co * p.shape.oh * p.shape.ow + oy * p.shape.ow + ox;
     var r = apply_act(v, p.act);
     if (p.has_res != 0u) {
-        r += res[p.r_off + pix];
+        r += f32(res[p.r_off + pix]);
     }
-    y[p.shape.y_off + pix] = r;
+    y[p.shape.y_off + pix] = Store(r);
 }
 
 @compute @workgroup_size(64)
@@ -78,7 +80,7 @@ fn conv_block4(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup
             }
             let rb = xb + u32(iy) * p.shape.w;
             for (var kx = 0u; kx < p.kw; kx++) {
-                let wv = wts[wb + ky * p.kw + kx];
+                let wv = vec4<f32>(wts[wb + ky * p.kw + kx]);
                 let ix = ix_base + i32(kx * p.dil);
                 a0 = fma(wv, vec4<f32>(ldx(rb, ix)), a0);
                 a1 = fma(wv, vec4<f32>(ldx(rb, ix + s)), a1);
@@ -124,7 +126,7 @@ fn conv_single(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup
             }
             let rb = xb + u32(iy) * p.shape.w;
             for (var kx = 0u; kx < p.kw; kx++) {
-                let wv = wts[wb + ky * p.kw + kx][lane];
+                let wv = f32(wts[wb + ky * p.kw + kx][lane]);
                 let ix = ix_base + i32(kx * p.dil);
                 a0 = fma(wv, ldx(rb, ix), a0);
                 a1 = fma(wv, ldx(rb, ix + s), a1);

@@ -11,6 +11,9 @@
 // into registers and slides the window over them (K·8 FMAs per 8 + (K-1)·DIL loads, instead
 // of one load per FMA). Workgroup size 64.
 // Measured against the general kernel in docs/kernels.md.
+// `dwconv` runs in both storage precisions (it is the gpu table's depthwise kernel: loads through
+// f32(..), stores through Store(..), the tile and accumulators f32); `dwconv_q` is lavapipe-only
+// and f32-only (its quad views are vec4<f32>).
 //#include "include/activations"
 
 struct Params {
@@ -55,7 +58,7 @@ fn dwconv(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) l
             let ix = i32(ox0 + c) - i32(p.pad);
             let inside = row_ok && ix >= 0 && ix < i32(p.w);
             let idx = select(cb, cb + u32(iy) * p.w + u32(ix), inside);
-            tile[r * SW + c] = select(0.0, x[idx], inside);
+            tile[r * SW + c] = select(0.0, f32(x[idx]), inside);
         }
     }
     workgroupBarrier();
@@ -76,7 +79,7 @@ fn dwconv(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) l
             win[t] = tile[rb + t];
         }
         for (var kx = 0u; kx < K; kx++) {
-            let wv = wts[wb + ky * K + kx][lane];
+            let wv = f32(wts[wb + ky * K + kx][lane]);
             for (var j = 0u; j < PX; j++) {
                 acc[j] = fma(wv, win[kx * DIL + j], acc[j]);
             }
@@ -92,9 +95,9 @@ fn dwconv(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) l
             let o = ch * p.oh * p.ow + oy * p.ow + ox;
             var v = apply_act(acc[j], p.act);
             if (p.has_res != 0u) {
-                v += res[p.r_off + o];
+                v += f32(res[p.r_off + o]);
             }
-            y[p.y_off + o] = v;
+            y[p.y_off + o] = Store(v);
         }
     }
 }

@@ -23,7 +23,8 @@ mod resample;
 
 pub use conv::{
     conv2d, conv2d_with, conv_kernel_choice, conv_kernels_for, conv_kernels_named, upload_conv, ConvKernel,
-    ConvProblem, ConvWeights, Depthwise, DepthwiseRowQuad, General, RowOctet, RowQuad, Tiled, CONV_KERNELS,
+    ConvProblem, ConvWeights, Depthwise, DepthwiseRowQuad, Gemm, General, RowOctet, RowQuad, Tiled, CONV_KERNELS,
+    GPU_CONV_KERNELS,
 };
 pub use convt::{
     conv_transpose2x2, conv_transpose2x2_with, upload_convt2x2, ConvTKernel, ConvTPixel, ConvTProblem, ConvTRowOctet,
@@ -150,9 +151,14 @@ fn model_err(label: &str, msg: impl std::fmt::Display) -> Error {
     Error::Model(format!("{label}: {msg}"))
 }
 
-/// The view must lie inside its buffer.
+/// The view must lie inside its buffer (of f32 elements).
 fn check_view(label: &str, what: &str, t: &Tensor) -> Result<()> {
-    let elems = t.buffer.size() / 4;
+    check_view_in(label, what, t, 4)
+}
+
+/// [`check_view`] for a buffer of `elem_bytes`-byte elements (2 for f16 storage).
+fn check_view_in(label: &str, what: &str, t: &Tensor, elem_bytes: u64) -> Result<()> {
+    let elems = t.buffer.size() / elem_bytes;
     let end = t.offset as u64 + t.len() as u64;
     if end > elems {
         return Err(model_err(
@@ -167,10 +173,15 @@ fn check_view(label: &str, what: &str, t: &Tensor) -> Result<()> {
 }
 
 fn check_shape(label: &str, what: &str, t: &Tensor, want: [u32; 3]) -> Result<()> {
+    check_shape_in(label, what, t, want, 4)
+}
+
+/// [`check_shape`] for a buffer of `elem_bytes`-byte elements.
+fn check_shape_in(label: &str, what: &str, t: &Tensor, want: [u32; 3], elem_bytes: u64) -> Result<()> {
     if t.shape != want {
         return Err(model_err(label, format!("{what} has shape {:?}, expected {:?}", t.shape, want)));
     }
-    check_view(label, what, t)
+    check_view_in(label, what, t, elem_bytes)
 }
 
 fn bytes_of(n: u64) -> u64 {

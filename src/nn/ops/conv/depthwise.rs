@@ -116,7 +116,7 @@ impl ConvKernel for Depthwise {
             .bind(4, problem.residual_buffer())
             .bind(5, &problem.y.buffer)
             .groups([tiles_x * problem.oh.div_ceil(8), w.c_out, 1])
-            .cost(2 * problem.macs(), problem.bytes())
+            .cost(2 * problem.macs(), problem.store_bytes(gpu, &w.wts))
             .build()?;
         Ok(vec![d])
     }

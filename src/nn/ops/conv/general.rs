@@ -47,7 +47,7 @@ impl ConvKernel for General {
             .uniform(&u)
             .buffers(&[&w.wts, &w.bias, &problem.x.buffer, problem.residual_buffer(), &problem.y.buffer])
             .groups([n_tiles.div_ceil(64), gy, 1])
-            .cost(2 * problem.macs(), problem.bytes())
+            .cost(2 * problem.macs(), problem.store_bytes(gpu, &w.wts))
             .build()?;
         Ok(vec![d])
     }

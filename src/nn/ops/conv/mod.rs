@@ -2,11 +2,13 @@
 //!
 //! Kernel families are types, one file each: [`RowOctet`] (`conv_oct.wgsl`), [`RowQuad`]
 //! (`conv_quad.wgsl`), [`DepthwiseRowQuad`] and [`Depthwise`] (`dwconv.wgsl`), [`Tiled`]
-//! (`conv_tiled.wgsl`) and [`General`] (`conv.wgsl`). Each says whether it can run a
-//! [`ConvProblem`] and prepares its dispatches; [`conv2d`] runs the first family of the device's
-//! ordered table ([`conv_kernels_for`]) that accepts the problem. A new family is one file with a
-//! type implementing [`ConvKernel`] and one line in [`CONV_KERNELS`].
+//! (`conv_tiled.wgsl`), [`Gemm`] (`conv_gemm.wgsl`) and [`General`] (`conv.wgsl`). Each says
+//! whether it can run a [`ConvProblem`] and prepares its dispatches; [`conv2d`] runs the first
+//! family of the device's ordered table ([`conv_kernels_for`]: [`CONV_KERNELS`] on lavapipe,
+//! [`GPU_CONV_KERNELS`] on GPUs) that accepts the problem. A new family is one file with a type
+//! implementing [`ConvKernel`] and one line in a table.
 mod depthwise;
+mod gemm;
 mod general;
 mod row;
 mod row_octet;
@@ -14,6 +16,7 @@ mod row_quad;
 mod tiled;
 
 pub use depthwise::{Depthwise, DepthwiseRowQuad};
+pub use gemm::Gemm;
 pub use general::General;
 pub(super) use row::{workgroup_size_for, QuadUniform};
 pub(super) use row_octet::octet_plane;
@@ -21,17 +24,25 @@ pub use row_octet::RowOctet;
 pub use row_quad::RowQuad;
 pub use tiled::Tiled;
 
-use super::{bytes_of, check_shape, check_view, model_err, ConvParams};
+use super::{bytes_of, check_shape_in, check_view_in, model_err, ConvParams};
 use crate::error::Result;
-use crate::gpu::{Dispatch, Gpu, Tensor};
+use crate::gpu::{Dispatch, Gpu, KernelTable, Precision, Tensor};
 
 /// Conv weights on the GPU, repacked into blocks of 4 output channels (see `shaders/conv.wgsl`).
+/// On the lavapipe kernel table everything is f32; on the gpu table `wts` and `gemm` are in the
+/// storage precision ([`Gpu::precision`]) and the lavapipe-only layouts are not uploaded.
 pub struct ConvWeights {
     pub c_out: u32,
     pub c_in: u32,
     pub params: ConvParams,
+    /// The storage precision of the device the weights were uploaded for: that of the
+    /// activations the conv reads and writes.
+    pub(crate) precision: Precision,
     /// `[ceil(c_out/4)][c_in/groups][kh][kw]` vec4 over 4 output channels.
     pub(crate) wts: wgpu::Buffer,
+    /// The gpu table only, convs [`Gemm`] takes: `[groups][K padded to 16][cout_pg padded to
+    /// 64]`, K = (c_in/groups)·kh·kw in OIHW order (`conv_gemm.wgsl`).
+    pub(crate) gemm: Option<wgpu::Buffer>,
     /// `[ceil(c_out/4)]` vec4.
     pub(crate) bias: wgpu::Buffer,
     /// Depthwise kernels up to 8 wide only: `[c][kh][8]` (taps padded to 8), the rows the
@@ -78,6 +89,16 @@ pub fn upload_conv(
     let packed = channel_groups(w, c_out, cin_pg, k, 4, ncob * 4);
     let mut bias = vec![0f32; ncob * 4];
     bias[..c_out as usize].copy_from_slice(b);
+    let bias = gpu.storage_init(&format!("{label}.b"), &bias);
+    if gpu.kernel_table() == KernelTable::Gpu {
+        // The gpu table's families (GPU_CONV_KERNELS) read `wts` (general, depthwise) and the
+        // GEMM layout, in the storage precision; the bias stays f32.
+        let gemm = gemm::takes(c_out, c_in, &p)
+            .then(|| gpu.storage_store(&format!("{label}.wgemm"), &gemm::gemm_layout(w, c_out, c_in, &p)));
+        let wts = gpu.storage_store(&format!("{label}.w"), &packed);
+        let precision = gpu.precision();
+        return Ok(ConvWeights { c_out, c_in, params: p, precision, wts, gemm, bias, dw_rows: None, grouped: None });
+    }
     let depthwise = p.groups == c_in && p.groups == c_out;
     let dw_rows = (depthwise && p.kw <= 8).then(|| {
         let (kh, kw) = (p.kh as usize, p.kw as usize);
@@ -103,8 +124,10 @@ pub fn upload_conv(
         c_out,
         c_in,
         params: p,
+        precision: Precision::F32,
         wts: gpu.storage_init(&format!("{label}.w"), &packed),
-        bias: gpu.storage_init(&format!("{label}.b"), &bias),
+        gemm: None,
+        bias,
         dw_rows,
         grouped,
     })
@@ -162,13 +185,15 @@ impl<'a> ConvProblem<'a> {
         if x.c() != w.c_in {
             return Err(model_err(label, format!("input has {} channels, the conv expects {}", x.c(), w.c_in)));
         }
-        check_view(label, "input", x)?;
+        // views count elements of the storage precision
+        let eb = w.precision.bytes();
+        check_view_in(label, "input", x, eb)?;
         let (oh, ow) = p.out_size(x.h(), x.w()).ok_or_else(|| {
             model_err(label, format!("input {}x{} is smaller than the {}x{} window", x.h(), x.w(), p.kh, p.kw))
         })?;
-        check_shape(label, "output", y, [w.c_out, oh, ow])?;
+        check_shape_in(label, "output", y, [w.c_out, oh, ow], eb)?;
         if let Some(r) = residual {
-            check_shape(label, "residual", r, [w.c_out, oh, ow])?;
+            check_shape_in(label, "residual", r, [w.c_out, oh, ow], eb)?;
         }
         Ok(ConvProblem { label, x, w, residual, y, oh, ow })
     }
@@ -213,6 +238,13 @@ impl<'a> ConvProblem<'a> {
         bytes_of(self.x.len() as u64 + self.w.wts.size() / 4 + outputs)
     }
 
+    /// [`ConvProblem::bytes`] for the gpu table's families: elements of the storage precision,
+    /// the weights of the layout the family reads (the same count in f32 with `wts`).
+    fn store_bytes(&self, gpu: &Gpu, weights: &wgpu::Buffer) -> u64 {
+        let outputs = self.y.len() as u64 * (1 + self.residual.is_some() as u64);
+        gpu.store_len(self.x.len() as u64 + outputs) + weights.size()
+    }
+
     fn shape(&self) -> ConvShape {
         ConvShape::new(self.x, self.w, self.y, (self.oh, self.ow))
     }
@@ -232,20 +264,34 @@ pub trait ConvKernel: Sync {
 /// Every family, fastest first: the order [`conv2d`] tries them in. [`General`] runs anything.
 pub const CONV_KERNELS: &[&dyn ConvKernel] = &[&RowOctet, &RowQuad, &DepthwiseRowQuad, &Depthwise, &Tiled, &General];
 
-/// The ordered table for this device. One table serves every device today: the row-octet
-/// family needs 64-bit shader integers and finds its weights uploaded only where the device
-/// has them.
-pub fn conv_kernels_for(_gpu: &Gpu) -> &'static [&'static dyn ConvKernel] {
-    CONV_KERNELS
+/// The gpu kernel table's families ([`KernelTable::Gpu`]): implicit GEMM for every conv it
+/// takes, the staged depthwise kernel, and the general kernel for the rest (depthwise at
+/// stride 2 or with a larger halo, grouped convs of fewer than 4 channels per group). Each runs
+/// in both storage precisions.
+pub const GPU_CONV_KERNELS: &[&dyn ConvKernel] = &[&Gemm, &Depthwise, &General];
+
+/// The ordered table for this device: [`GPU_CONV_KERNELS`] on the gpu kernel table,
+/// [`CONV_KERNELS`] otherwise (the row-octet family needs 64-bit shader integers and finds its
+/// weights uploaded only where the device has them).
+pub fn conv_kernels_for(gpu: &Gpu) -> &'static [&'static dyn ConvKernel] {
+    match gpu.kernel_table() {
+        KernelTable::Gpu => GPU_CONV_KERNELS,
+        KernelTable::Lavapipe => CONV_KERNELS,
+    }
 }
 
-/// The families of [`CONV_KERNELS`] named in `names`, in the table's order (for tests and
-/// before/after benchmarks); `None` if a name is unknown.
+/// The families of [`CONV_KERNELS`] and [`GPU_CONV_KERNELS`] named in `names` (for tests and
+/// before/after benchmarks), in one order both tables agree with: the gpu-only families
+/// (`gemm`) first, then [`CONV_KERNELS`]'s order; `None` if a name is unknown. A family whose
+/// weight layout was not uploaded for this device's table declines every problem
+/// ([`ConvKernel::supports`]).
 pub fn conv_kernels_named(names: &[&str]) -> Option<Vec<&'static dyn ConvKernel>> {
-    if names.iter().any(|n| !CONV_KERNELS.iter().any(|k| k.name() == *n)) {
+    let gpu_only = GPU_CONV_KERNELS.iter().filter(|k| !CONV_KERNELS.iter().any(|c| c.name() == k.name()));
+    let all: Vec<&'static dyn ConvKernel> = gpu_only.chain(CONV_KERNELS).copied().collect();
+    if names.iter().any(|n| !all.iter().any(|k| k.name() == *n)) {
         return None;
     }
-    Some(CONV_KERNELS.iter().copied().filter(|k| names.contains(&k.name())).collect())
+    Some(all.into_iter().filter(|k| names.contains(&k.name())).collect())
 }
 
 /// `y = act(conv(x) + b) (+ residual)`. `x`, `residual` and `y` may be channel slices, also of
