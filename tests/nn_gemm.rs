@@ -125,10 +125,7 @@ fn case(
     let cw = ops::upload_conv(gpu, "t", &wt, &b, c_out, c_in, p).unwrap();
     let xt = Tensor::new(gpu.storage_store("x", &x), 0, [c_in, h, w]);
     let rt = Tensor::new(gpu.storage_store("r", &res), 0, [c_out, oh, ow]);
-    let yt = Tensor::new(gpu.storage(
-        "y",
-        gpu.store_len(want.len() as u64).next_multiple_of(4),
-    ), 0, [c_out, oh, ow]);
+    let yt = Tensor::new(gpu.storage("y", gpu.store_len(want.len() as u64).next_multiple_of(4)), 0, [c_out, oh, ow]);
     let r = with_res.then_some(&rt);
     let ds = match table {
         None => ops::conv2d(gpu, "t", &xt, &cw, r, &yt).unwrap(),
