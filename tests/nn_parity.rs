@@ -5,11 +5,17 @@
 //! magnitude of the tensor. Run with `--nocapture` to see the figures.
 //!
 //! The same checks run on the gpu kernel table (forced on lavapipe) in f32 with the same
-//! tolerances.
+//! tolerances, and in f16 storage against PyTorch fp16 (`*.fp16.safetensors`, made by
+//! `scripts/make-fp16-fixtures.py`): per output group, the f16 engine may be at most
+//! [`F16_FACTOR`] times as far from the fp32 reference as PyTorch's own fp16 forward is
+//! (docs/kernels.md, "f16 storage").
 use safetensors::SafeTensors;
 use std::path::PathBuf;
 use tapvision::gpu::{Gpu, GpuOptions, KernelTable, Precision};
 use tapvision::nn::Network;
+
+/// How much further from fp32 than PyTorch fp16 the engine's f16 path may be, per output group.
+const F16_FACTOR: f32 = 2.0;
 
 fn table_gpu(precision: Precision) -> Gpu {
     Gpu::with_options(&GpuOptions { kernels: Some(KernelTable::Gpu), precision, ..Default::default() })
@@ -138,4 +144,92 @@ fn gpu_table_f32_yolov8n_seg_p2_nc4() {
 #[test]
 fn gpu_table_f32_yolov8n_rubber_nc4() {
     parity_on(&table_gpu(Precision::F32), "rubber_nc4", &["192x256", "320x192"]);
+}
+
+/// Mean |Δ| over rows [r0, r1) of a [rows, A] matrix.
+fn row_mean(ours: &[f32], want: &[f32], a: usize, r0: usize, r1: usize) -> f32 {
+    let n = (r1 - r0) * a;
+    let s: f64 = (r0 * a..r1 * a).map(|i| (ours[i] - want[i]).abs() as f64).sum();
+    if n == 0 {
+        0.0
+    } else {
+        (s / n as f64) as f32
+    }
+}
+
+/// (max |Δ|, mean |Δ|) per output group (boxes, scores, mask coefficients, protos) of `ours`
+/// against `want`.
+fn group_errors(
+    out0: &[f32],
+    out1: Option<&[f32]>,
+    want0: &[f32],
+    want1: Option<&[f32]>,
+    a: usize,
+    nc: usize,
+) -> [(f32, f32); 4] {
+    let rows = want0.len() / a;
+    let group = |r0, r1| (row_stats(out0, want0, a, r0, r1).0, row_mean(out0, want0, a, r0, r1));
+    let p = match (out1, want1) {
+        (Some(o), Some(w)) => (row_stats(o, w, 1, 0, w.len()).0, row_mean(o, w, 1, 0, w.len())),
+        _ => (0.0, 0.0),
+    };
+    [group(0, 4), group(4, 4 + nc), group(4 + nc, rows), p]
+}
+
+fn f16_tensor(st: &SafeTensors, name: &str) -> Vec<f32> {
+    let t = st.tensor(name).unwrap_or_else(|_| panic!("fixture lacks {name}"));
+    assert_eq!(t.dtype(), safetensors::Dtype::F16);
+    t.data().chunks_exact(2).map(|c| half::f16::from_le_bytes([c[0], c[1]]).to_f32()).collect()
+}
+
+/// f16 storage against PyTorch fp16: per output group, the engine's distance from the fp32
+/// reference is at most F16_FACTOR times PyTorch fp16's.
+fn f16_parity(model: &str, size: &str) {
+    let gpu = table_gpu(Precision::F16);
+    let mut net = Network::load(&gpu, &fixture(&format!("{model}.safetensors"))).unwrap();
+    let nc = net.meta().nc as usize;
+    let io_bytes = std::fs::read(fixture(&format!("{model}_{size}.io.safetensors"))).unwrap();
+    let io = SafeTensors::deserialize(&io_bytes).unwrap();
+    let fp16_bytes = std::fs::read(fixture(&format!("{model}_{size}.fp16.safetensors"))).unwrap();
+    let fp16 = SafeTensors::deserialize(&fp16_bytes).unwrap();
+    let (ishape, images) = tensor(&io, "images");
+    let (oshape, want0) = tensor(&io, "output0");
+    let want1 = io.tensor("output1").ok().map(|_| tensor(&io, "output1").1);
+    let torch0 = f16_tensor(&fp16, "output0");
+    let torch1 = want1.as_ref().map(|_| f16_tensor(&fp16, "output1"));
+    let out = net.forward(&images, ishape[2] as u32, ishape[3] as u32).unwrap();
+    assert_eq!(out.output0_shape.to_vec(), oshape);
+    let a = oshape[2];
+    let ours = group_errors(&out.output0, out.output1.as_deref(), &want0, want1.as_deref(), a, nc);
+    let torch = group_errors(&torch0, torch1.as_deref(), &want0, want1.as_deref(), a, nc);
+    let names = ["boxes (px)", "scores", "mask coefficients", "protos"];
+    let mut line = format!("{model} {size} f16, |Δ| from fp32 max / mean, engine vs PyTorch fp16:");
+    for i in 0..4 {
+        let ((om, oa), (tm, ta)) = (ours[i], torch[i]);
+        line += &format!(" {} {om:.2e} / {oa:.2e} vs {tm:.2e} / {ta:.2e};", names[i]);
+    }
+    eprintln!("{line}");
+    for i in 0..4 {
+        let ((om, oa), (tm, ta)) = (ours[i], torch[i]);
+        // + 1e-3: a group PyTorch fp16 reproduces exactly must be exact here too, up to f16's
+        // own resolution of the reference values
+        for (what, o, t) in [("max", om, tm), ("mean", oa, ta)] {
+            let allowed = F16_FACTOR * t + 1e-3;
+            assert!(
+                o <= allowed,
+                "{model} {size}: f16 {what} {} error {o} > {F16_FACTOR} × PyTorch fp16's {t}",
+                names[i]
+            );
+        }
+    }
+}
+
+#[test]
+fn gpu_table_f16_yolov8n_seg_nc4_against_pytorch_fp16() {
+    f16_parity("v8nseg_nc4", "192x256");
+}
+
+#[test]
+fn gpu_table_f16_yolov8n_rubber_nc4_against_pytorch_fp16() {
+    f16_parity("rubber_nc4", "192x256");
 }

@@ -64,6 +64,9 @@ struct KernelTime {
 #[derive(serde::Serialize)]
 struct Report {
     adapter: String,
+    /// The kernel table (`lavapipe`, `gpu`) and the storage precision (`f32`, `f16`).
+    kernel_table: &'static str,
+    precision: &'static str,
     weights: String,
     imgsz: [u32; 2],
     runs: u32,
@@ -168,6 +171,8 @@ pub fn run(args: Args) -> Result<()> {
     }
     let report = Report {
         adapter: gpu.describe(),
+        kernel_table: gpu.kernel_table().name(),
+        precision: gpu.precision().name(),
         weights: args.weights.display().to_string(),
         imgsz: [h, w],
         runs: args.runs,

@@ -119,8 +119,8 @@ pub fn conv_transpose2x2_with(
     if x.c() != w.c_in {
         return Err(model_err(label, format!("input has {} channels, the transposed conv expects {}", x.c(), w.c_in)));
     }
-    check_view(label, "input", x)?;
-    check_shape(label, "output", y, [w.c_out, 2 * x.h(), 2 * x.w()])?;
+    check_view(gpu, label, "input", x)?;
+    check_shape(gpu, label, "output", y, [w.c_out, 2 * x.h(), 2 * x.w()])?;
     let problem = ConvTProblem { label, x, w, y };
     let kernel = kernels
         .iter()

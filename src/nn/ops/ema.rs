@@ -85,8 +85,8 @@ pub fn ema(gpu: &Gpu, label: &str, x: &Tensor, w: &EmaWeights, y: &Tensor) -> Re
     if x.c() != w.c {
         return Err(model_err(label, format!("input has {} channels, EMA expects {}", x.c(), w.c)));
     }
-    check_view(label, "input", x)?;
-    check_shape(label, "output", y, x.shape)?;
+    check_view(gpu, label, "input", x)?;
+    check_shape(gpu, label, "output", y, x.shape)?;
     let [c, h, wd] = x.shape;
     let n = h * wd;
     if n >= 1 << 24 {

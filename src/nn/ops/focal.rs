@@ -112,8 +112,8 @@ pub fn focal_next(gpu: &Gpu, label: &str, x: &Tensor, w: &FocalWeights, y: &Tens
     if x.c() != w.c {
         return Err(model_err(label, format!("input has {} channels, the FocalNextBlock expects {}", x.c(), w.c)));
     }
-    check_view(label, "input", x)?;
-    check_shape(label, "output", y, x.shape)?;
+    check_view(gpu, label, "input", x)?;
+    check_shape(gpu, label, "output", y, x.shape)?;
     let [c, h, wd] = x.shape;
     let n = gpu.store_len((c * h * wd) as u64);
     let s1 = Tensor::new(gpu.storage(&format!("{label}.scratch1"), n), 0, x.shape);

@@ -1,5 +1,5 @@
 //! Detect/Segment head decode for one level (`shaders/head.wgsl`).
-use super::{bytes_of, check_view, model_err};
+use super::{bytes_of, check_view, check_view_in, model_err};
 use crate::error::Result;
 use crate::gpu::{Dispatch, Gpu, Kernel, Tensor};
 
@@ -37,11 +37,12 @@ pub fn head_decode(
                 format!("mask coefficients {:?} do not match box logits {:?}", m.shape, box_.shape),
             ));
         }
-        check_view(label, "mask coefficients", m)?;
+        check_view(gpu, label, "mask coefficients", m)?;
     }
-    check_view(label, "box logits", box_)?;
-    check_view(label, "class logits", cls)?;
-    check_view(label, "output0", output0)?;
+    check_view(gpu, label, "box logits", box_)?;
+    check_view(gpu, label, "class logits", cls)?;
+    // output0 is f32 in every precision
+    check_view_in(label, "output0", output0, 4)?;
     let nc = cls.c();
     let nm = mc.map_or(0, |m| m.c());
     if output0.c() != 4 + nc + nm || output0.h() != 1 {

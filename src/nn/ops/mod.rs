@@ -36,7 +36,7 @@ pub use head::head_decode;
 pub use resample::{convert_precision, copy, maxpool, upsample_nearest};
 
 use crate::error::{Error, Result};
-use crate::gpu::Tensor;
+use crate::gpu::{Gpu, Tensor};
 
 /// Activation applied after bias (and before an optional residual add).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -152,8 +152,8 @@ fn model_err(label: &str, msg: impl std::fmt::Display) -> Error {
 }
 
 /// The view must lie inside its buffer (of f32 elements).
-fn check_view(label: &str, what: &str, t: &Tensor) -> Result<()> {
-    check_view_in(label, what, t, 4)
+fn check_view(gpu: &Gpu, label: &str, what: &str, t: &Tensor) -> Result<()> {
+    check_view_in(label, what, t, gpu.precision().bytes())
 }
 
 /// [`check_view`] for a buffer of `elem_bytes`-byte elements (2 for f16 storage).
@@ -172,8 +172,8 @@ fn check_view_in(label: &str, what: &str, t: &Tensor, elem_bytes: u64) -> Result
     Ok(())
 }
 
-fn check_shape(label: &str, what: &str, t: &Tensor, want: [u32; 3]) -> Result<()> {
-    check_shape_in(label, what, t, want, 4)
+fn check_shape(gpu: &Gpu, label: &str, what: &str, t: &Tensor, want: [u32; 3]) -> Result<()> {
+    check_shape_in(label, what, t, want, gpu.precision().bytes())
 }
 
 /// [`check_shape`] for a buffer of `elem_bytes`-byte elements.

@@ -1,5 +1,5 @@
 //! Data-movement ops: max-pool, nearest upsample, copy (`shaders/resample.wgsl`).
-use super::{bytes_of, check_shape, check_view, model_err};
+use super::{bytes_of, check_shape, check_shape_in, check_view, check_view_in, model_err};
 use crate::error::Result;
 use crate::gpu::{groups_1d, Dispatch, Gpu, Kernel, KernelTable, Tensor};
 
@@ -62,13 +62,13 @@ pub fn maxpool(gpu: &Gpu, label: &str, x: &Tensor, k: u32, stride: u32, pad: u32
             format!("maxpool needs k > 0, stride > 0, pad <= k/2 (got k {k}, stride {stride}, pad {pad})"),
         ));
     }
-    check_view(label, "input", x)?;
+    check_view(gpu, label, "input", x)?;
     let (hp, wp) = (x.h() + 2 * pad, x.w() + 2 * pad);
     if hp < k || wp < k {
         return Err(model_err(label, format!("input {}x{} is smaller than the {k}x{k} window", x.h(), x.w())));
     }
     let (oh, ow) = ((hp - k) / stride + 1, (wp - k) / stride + 1);
-    check_shape(label, "output", y, [x.c(), oh, ow])?;
+    check_shape(gpu, label, "output", y, [x.c(), oh, ow])?;
     let mut u = uniform(x, y);
     u.k = k;
     u.stride = stride;
@@ -90,8 +90,8 @@ pub fn upsample_nearest(gpu: &Gpu, label: &str, x: &Tensor, scale: u32, y: &Tens
     if scale == 0 {
         return Err(model_err(label, "upsample scale must be positive"));
     }
-    check_view(label, "input", x)?;
-    check_shape(label, "output", y, [x.c(), x.h() * scale, x.w() * scale])?;
+    check_view(gpu, label, "input", x)?;
+    check_shape(gpu, label, "output", y, [x.c(), x.h() * scale, x.w() * scale])?;
     let mut u = uniform(x, y);
     u.scale = scale;
     if scale == 2 && quad_rows(gpu, x, y) {
@@ -105,16 +105,18 @@ pub fn upsample_nearest(gpu: &Gpu, label: &str, x: &Tensor, scale: u32, y: &Tens
 
 /// Copy `x` into `y` (same shape; either may be a channel slice).
 pub fn copy(gpu: &Gpu, label: &str, x: &Tensor, y: &Tensor) -> Result<Vec<Dispatch>> {
-    check_view(label, "input", x)?;
-    check_shape(label, "output", y, x.shape)?;
+    check_view(gpu, label, "input", x)?;
+    check_shape(gpu, label, "output", y, x.shape)?;
     Ok(vec![kernel(gpu, "copy", &uniform(x, y), x, y, 0).label(format!("{label} copy")).build()?])
 }
 
 /// Between the f32 boundary of the network and its stored activations: `narrow` an f32 `x`
 /// into stored `y`, or `widen` a stored `x` into an f32 `y` (same shape).
 pub fn convert_precision(gpu: &Gpu, label: &str, x: &Tensor, y: &Tensor, narrow: bool) -> Result<Vec<Dispatch>> {
-    check_view(label, "input", x)?;
-    check_shape(label, "output", y, x.shape)?;
+    // the f32 side is 4-byte elements, the other the storage precision
+    let (xb, yb) = if narrow { (4, gpu.precision().bytes()) } else { (gpu.precision().bytes(), 4) };
+    check_view_in(label, "input", x, xb)?;
+    check_shape_in(label, "output", y, x.shape, yb)?;
     let entry = if narrow { "narrow" } else { "widen" };
     Ok(vec![kernel(gpu, entry, &uniform(x, y), x, y, 0).label(format!("{label} {entry}")).build()?])
 }
