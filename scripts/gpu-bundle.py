@@ -25,9 +25,9 @@ and a package registry are; the GPU machine then needs only the bundle, a Python
   manifest.json                 versions, file hashes and the agreement check below
 
 Before writing the manifest the builder checks, on one letterboxed frame per size, that the
-TorchScript, the torch.export program, ncnn (CPU, fp32) and `tapvision forward` give the same outputs as the eager PyTorch
-model built from the safetensors (companion: tapvision_train.weights.model_from_weights); it
-stops with exit status 1 when one of them disagrees.
+TorchScript, the torch.export program, ncnn (CPU, fp32) and `tapvision forward` give the same
+outputs as the eager PyTorch model built from the safetensors (the companion's
+tapvision_train.weights.model_from_weights); it stops with exit status 1 when one disagrees.
 
 The export, same_function, agreement, ncnn_exportable and NcnnRunner helpers are
 scripts/bench-peers.py's, imported from it.
@@ -337,6 +337,21 @@ def main(argv=None) -> int:
             print(f"error: {out} is inside the repository and not git-ignored; put the bundle outside "
                   f"it or under target/", file=sys.stderr)
             return 2
+    os.environ.setdefault("YOLO_AUTOINSTALL", "false")
+    os.environ.setdefault("YOLO_OFFLINE", "1")
+    os.environ.setdefault("YOLO_VERBOSE", "false")
+    bp = load_bench_peers()
+    try:
+        bp.import_companion()
+        import numpy as np
+        import ncnn
+        import pnnx  # noqa: F401  (ultralytics' ncnn export)
+        import torch
+        import ultralytics
+    except (bp.BenchError, ImportError) as e:
+        print(f"error: {e}; the builder needs the repository's venv with the peers extra: "
+              f"{bp.PEERS_PIP} (or set PYTHON)", file=sys.stderr)
+        return 2
     if out.exists() and any(out.iterdir()):
         if not args.overwrite:
             print(f"error: {out} is not empty (use --overwrite)", file=sys.stderr)
@@ -348,15 +363,6 @@ def main(argv=None) -> int:
         return 2
     out.mkdir(parents=True, exist_ok=True)
 
-    os.environ.setdefault("YOLO_AUTOINSTALL", "false")
-    os.environ.setdefault("YOLO_OFFLINE", "1")
-    os.environ.setdefault("YOLO_VERBOSE", "false")
-    bp = load_bench_peers()
-    bp.import_companion()
-    import numpy as np
-    import torch
-    import ncnn
-    import ultralytics
 
     torch.set_num_threads(2)
     manifest = {

@@ -6,10 +6,11 @@ Subcommands (gpu-check.sh calls them, each under its own timeout; see docs/bench
   ncnn     --bundle B --size HxW --mode fp16|fp32 --runs N --warmup W --lib DIR --out F
            ncnn Vulkan on the bundle's param/bin for that size. fp16 = ncnn's default options
            (fp16 packed/storage/arithmetic where the device has them), fp32 = those three off.
-  torch    --bundle B --size HxW --precision fp32|fp16 --runs N --warmup W --out F
+  torch    --bundle B --size HxW --precision fp32|fp16 [--format auto] --runs N --warmup W --out F
            the bundle's TorchScript on CUDA, run op by op (torch.jit.optimized_execution(False):
-           no fusion, eager semantics), fp16 = module and input .half(); without CUDA: "skipped",
-           and one CPU fp32 run so that the code path is exercised.
+           no fusion, eager semantics), or its torch.export program where torch.jit is missing;
+           fp16 = module and input .half(); without CUDA: "skipped", and one CPU run (fp16 at
+           128x160) so that the code path is exercised.
   assemble --work W --bundle B --out F
            every step's record under W/steps into one JSON with a summary and the targets.
 
@@ -135,6 +136,32 @@ def torch_time(torch, module, x, warmup: int, runs: int, cuda: bool) -> dict:
     return times
 
 
+def load_torch_module(torch, bundle: Path, fmt: str, dev, res: dict):
+    """The bundle's model as a torch module on dev: the TorchScript (torch.jit.load) where torch.jit
+    is there, else (or when it fails to load, with --format auto) the torch.export program moved to
+    dev with move_to_device_pass (its graph names the CPU it was exported on)."""
+    ts = bundle / "torch" / "yolov8n-rubber.torchscript"
+    pt2 = bundle / "torch" / "yolov8n-rubber.pt2"
+    if fmt in ("auto", "torchscript") and hasattr(torch, "jit") and hasattr(torch.jit, "load") and ts.exists():
+        try:
+            res["format"] = "torchscript"
+            return torch.jit.load(str(ts), map_location=dev).eval()
+        except Exception as e:
+            if fmt == "torchscript" or not pt2.exists():
+                raise
+            res["torchscript_error"] = f"{type(e).__name__}: {e}"
+    if not pt2.exists():
+        raise RuntimeError(f"no usable model: torch.jit.load is {'missing' if not hasattr(torch.jit, 'load') else 'there'}"
+                           f" and the bundle has no {pt2.name}")
+    from torch.export.passes import move_to_device_pass
+
+    res["format"] = "torch.export"
+    ep = torch.export.load(str(pt2))
+    if dev.type != "cpu":
+        ep = move_to_device_pass(ep, dev)
+    return ep.module()
+
+
 def cmd_torch(args) -> int:
     size = parse_size(args.size)
     res = {"runtime": "torch", "size": list(size), "precision": args.precision}
@@ -145,8 +172,6 @@ def cmd_torch(args) -> int:
         res["torch_version"] = torch.__version__
         res["cuda_build"] = torch.version.cuda
         cuda = torch.cuda.is_available()
-        ts = Path(args.bundle) / "torch" / "yolov8n-rubber.torchscript"
-        x_np = input_tensor(size)
         if cuda:
             dev = torch.device("cuda")
             res["device"] = torch.cuda.get_device_name(0)
@@ -156,15 +181,17 @@ def cmd_torch(args) -> int:
             runs, warmup = args.runs, args.warmup
         else:
             res["skipped"] = "no CUDA"
-            if args.precision != "fp32":
-                write(Path(args.out), res)
-                return 0
             dev = torch.device("cpu")
             torch.set_num_threads(max(1, min(4, os.cpu_count() or 1)))
-            res["cpu_fallback"] = {"note": "CPU fp32, 1 run, no warm-up: exercises the code path, not a figure"}
+            if args.precision == "fp16":  # fp16 convolutions on a CPU are slow: a small input will do
+                size = (128, 160)
+            res["cpu_fallback"] = {"note": f"CPU {args.precision} at {size[0]}x{size[1]}, 1 run, no warm-up: "
+                                           "exercises the code path, not a figure"}
             runs, warmup = 1, 0
-        with torch.jit.optimized_execution(False):  # op by op, no fusion: eager semantics
-            m = torch.jit.load(str(ts), map_location=dev).eval()
+        x_np = input_tensor(size)
+        no_opt = getattr(torch.jit, "optimized_execution", None) if hasattr(torch, "jit") else None
+        with (no_opt(False) if no_opt else contextlib.nullcontext()):  # op by op, no fusion: eager semantics
+            m = load_torch_module(torch, Path(args.bundle), args.format, dev, res)
             x = torch.from_numpy(x_np).to(dev)
             if args.precision == "fp16":
                 m, x = m.half(), x.half()
@@ -176,13 +203,14 @@ def cmd_torch(args) -> int:
             first = round((time.perf_counter() - t0) * 1e3, 3)
             out_dtypes = [str(pred.dtype), str(protos.dtype)]
             times = torch_time(torch, m, x, warmup, runs, cuda)
-            # the same with the host copies ncnn's figure includes (numpy in, both outputs out)
-            def with_copies():
+
+            def with_copies():  # the same with the host copies ncnn's figure includes
                 xi = torch.from_numpy(x_np).to(dev)
                 xi = xi.half() if args.precision == "fp16" else xi
                 with torch.inference_mode():
                     p, q = m(xi)
                 return p.float().cpu().numpy(), q.float().cpu().numpy()
+
             copies, _ = bp.time_runs(with_copies, min(warmup, 1), runs)
         timing = bp.stats(times)
         target = res["cpu_fallback"] if not cuda else res
@@ -193,7 +221,8 @@ def cmd_torch(args) -> int:
         target["warmup"], target["runs"] = warmup, runs
         res["timed"] = ("forward on a device-resident input, torch.cuda.synchronize() before and after; "
                         "with_host_copies adds the numpy upload and both outputs' download")
-        res["mode"] = "TorchScript (torch.jit.trace of the fused model) under optimized_execution(False)"
+        res["mode"] = (f"{res.get('format')} of the fused model, run op by op (TorchScript under "
+                       "optimized_execution(False); a torch.export program as its GraphModule)")
     except Exception as e:
         res["error"] = f"{type(e).__name__}: {e}"
         res["traceback"] = traceback.format_exc(limit=4)
@@ -438,7 +467,8 @@ def cmd_assemble(args) -> int:
         "bundle": {k: manifest.get(k) for k in ("schema", "built_utc", "source_commit", "versions", "weights",
                                                  "agreement", "tapvision") if k in manifest},
         "machine": {**machine(), "load_at_start": settings.get("load_at_start"),
-                    "nvidia_smi": info.get("nvidia-smi"), "tapvision_version": info.get("tapvision-version")},
+                    "nvidia_smi": info.get("nvidia-smi"), "tapvision_version": info.get("tapvision-version"),
+                    "python_packages": info.get("python-version")},
         "summary": summary_of(steps),
         "failed_required_steps": failed_required,
         "steps": steps,
@@ -466,6 +496,8 @@ def main(argv=None) -> int:
     n.add_argument("--threads", type=int, default=4)
     n.add_argument("--lib", default=None, help="folder with the unpacked ncnn wheel (put first on sys.path)")
     t.add_argument("--precision", choices=("fp32", "fp16"), default="fp32")
+    t.add_argument("--format", choices=("auto", "torchscript", "export"), default="auto",
+                   help="auto: TorchScript where torch.jit can load it, else the torch.export program")
     a = sub.add_parser("assemble")
     a.add_argument("--work", required=True)
     a.add_argument("--bundle", required=True)

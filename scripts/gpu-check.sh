@@ -221,9 +221,12 @@ log "bundle $bundle, runs $runs, warm-up $warmup, budget ${budget}s, Vulkan: $vk
 # ---- machine and binary
 run_step tapvision-version text true 15 "$tv" --version
 if command -v nvidia-smi >/dev/null; then
-    run_step nvidia-smi text false 20 sh -c 'nvidia-smi -L; nvidia-smi --query-gpu=name,driver_version,memory.total,clocks.max.sm,power.limit,pstate --format=csv'
+    run_step nvidia-smi text false 20 sh -c 'nvidia-smi -L
+        nvidia-smi --query-gpu=name,driver_version,memory.total,clocks.max.sm,power.limit,pstate --format=csv'
 fi
-run_step python-version text true 30 "$py" -c 'import sys, numpy, torch; print(sys.version.split()[0], "numpy", numpy.__version__, "torch", torch.__version__, "cuda", torch.version.cuda, "available", torch.cuda.is_available())'
+run_step python-version text true 30 "$py" -c 'import sys, numpy, torch
+print(sys.version.split()[0], "numpy", numpy.__version__, "torch", torch.__version__,
+      "cuda", torch.version.cuda, "available", torch.cuda.is_available())'
 
 # ---- ncnn from the bundled wheel for this Python, into a private folder (no registry)
 ncnn_lib="$work/ncnn-lib"
@@ -247,11 +250,14 @@ torch_row 640x640 fp16 true
 
 mkdir -p "$work/images"
 for f in "$bundle"/frames/*/color.png; do cp "$f" "$work/images/$(basename "$(dirname "$f")").png"; done
-run_step detect detect true 90 "${tv_env[@]}" "$tv" detect --weights "$weights" --out "$work/detect" --no-overlay "$work/images"
-M_OUTDIR="$work/pose-geometry"
-run_step pose-geometry pose true 90 "${tv_env[@]}" "$tv" pose --frames "$bundle/frames" --detections "$work/detect" --out "$work/pose-geometry"
-M_OUTDIR="$work/pose-whole"
-run_step pose-whole pose true 120 "${tv_env[@]}" "$tv" pose --frames "$bundle/frames" --weights "$weights" --out "$work/pose-whole"
+run_step detect detect true 90 "${tv_env[@]}" "$tv" detect --weights "$weights" --out "$work/detect" \
+    --no-overlay "$work/images"
+M_OUTDIR="$work/pose-geometry"  # the geometry alone, on detect's detections
+run_step pose-geometry pose true 90 "${tv_env[@]}" "$tv" pose --frames "$bundle/frames" \
+    --detections "$work/detect" --out "$work/pose-geometry"
+M_OUTDIR="$work/pose-whole"  # the whole frame in one process: the network, then the geometry
+run_step pose-whole pose true 120 "${tv_env[@]}" "$tv" pose --frames "$bundle/frames" \
+    --weights "$weights" --out "$work/pose-whole"
 
 bench 384x640 f32 true
 bench 384x640 f16 true
