@@ -367,6 +367,11 @@ def finish(rec: dict) -> dict:
         rec["result"] = result
     if kind in ("ncnn", "torch") and result.get("error") and rec["status"] == "failed":
         rec["error"] = result["error"]
+    if kind in ("ncnn", "torch") and rc in (134, 139) and not result.get("error") and \
+            (result.get("median_ms") or result.get("skipped")):
+        # a driver that crashes the process at exit, after the figure was written
+        rec["status"], rec["note"] = "ok", f"exit {rc} after writing its result (a crash at exit)"
+        rec.pop("error", None)
     if kind == "torch" and result.get("skipped") and rec["status"] == "ok":
         rec["status"] = "skipped"
         rec["skipped"] = result["skipped"]
@@ -458,7 +463,10 @@ def cmd_assemble(args) -> int:
     with contextlib.suppress(OSError, ValueError):
         manifest = json.loads(read(Path(args.bundle) / "manifest.json"))
     steps = [finish(r) for r in step_records(work)]
-    failed_required = [s["name"] for s in steps if s.get("required") and s["status"] not in ("ok", "skipped")]
+    # a required step counts as failed unless it ran, or was skipped for a reason of the machine
+    # (no CUDA); one the time budget left out did not run
+    failed_required = [s["name"] for s in steps if s.get("required") and not (
+        s["status"] == "ok" or (s["status"] == "skipped" and s.get("skipped") != "time budget spent"))]
     info = {s["name"]: s.get("result", {}).get("stdout") for s in steps if s.get("kind") == "text"}
     doc = {
         "schema": SCHEMA,

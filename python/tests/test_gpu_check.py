@@ -71,6 +71,12 @@ def test_assemble_summary_targets_and_failures(tmp_path):
     step(work, 8, "pose-whole", {"kind": "pose", "required": True, "out_dir": str(work / "pose-whole")}, rc=2)
     step(work, 9, "torch-384x640-fp16", {"kind": "torch", "required": False, "size": "384x640",
                                          "precision": "fp16", "skipped": "time budget spent"}, rc=None)
+    step(work, 10, "ncnn-vulkan-384x640-fp32", {"kind": "ncnn", "required": True, "size": "384x640",
+                                                "precision": "fp32", "skipped": "time budget spent"}, rc=None)
+    step(work, 11, "torch-384x640-fp32", {"kind": "torch", "required": True, "size": "384x640",
+                                          "precision": "fp32"}, result={"skipped": "no CUDA", "cpu_fallback": {}})
+    step(work, 12, "ncnn-vulkan-384x640-fp16", {"kind": "ncnn", "required": True, "size": "384x640",
+                                                "precision": "fp16"}, rc=139, result={"median_ms": 2.5})
     out = tmp_path / "result.json"
     assert gc.main(["assemble", "--work", str(work), "--bundle", str(bundle), "--out", str(out)]) == 1
 
@@ -88,10 +94,13 @@ def test_assemble_summary_targets_and_failures(tmp_path):
     assert t["forward_640_le_2ms_on_h100"] is True
     assert t["whole_frame_le_10ms"] is True
     assert summ["device"]["h100"] and not summ["device"]["software_vulkan"]
-    assert doc["failed_required_steps"] == [f"tapvision-{s}-f16", f"torch-{s}-fp16"]
+    assert doc["failed_required_steps"] == [f"tapvision-{s}-f16", f"torch-{s}-fp16", "ncnn-vulkan-384x640-fp32"]
+    assert summ["rubber_384x640_ms"]["ncnn_vulkan"] == 2.5
     by = {st["name"]: st for st in doc["steps"]}
     assert by[f"tapvision-{s}-f16"]["error"].startswith("error: unexpected argument")
     assert by[f"torch-{s}-fp16"]["status"] == "timeout"
     assert by["pose-whole"]["status"] == "ok" and by["pose-whole"]["result"]["steady_frames"] == 2
     assert by["torch-384x640-fp16"]["status"] == "skipped"
+    assert by["torch-384x640-fp32"]["status"] == "skipped" and by["torch-384x640-fp32"]["skipped"] == "no CUDA"
+    assert by["ncnn-vulkan-384x640-fp16"]["status"] == "ok" and "crash at exit" in by["ncnn-vulkan-384x640-fp16"]["note"]
     assert by["detect"]["result"]["median_ms_per_stage"]["decode+NMS"] == 0.1
