@@ -85,7 +85,7 @@ weights="$bundle/models/yolov8n-rubber.safetensors"
 if [ -n "$keep" ]; then
     work="$keep"; mkdir -p "$work" || die "cannot create --keep-work $keep"
     case "$work" in /*) ;; *) work="$PWD/$work" ;; esac
-    rm -rf "$work/steps"
+    rm -rf "$work/steps" "$work/images" "$work/detect" "$work/pose-geometry" "$work/pose-whole"
 else
     work="$(mktemp -d "${TMPDIR:-/tmp}/gpu-check.XXXXXX")"
     trap 'rm -rf "$work"' EXIT
@@ -105,8 +105,18 @@ jstr() {  # a JSON string
 
 # ---- Vulkan: use the bundled loader only where the machine has none; an NVIDIA ICD where only
 # ---- the driver library is there (containers started without the graphics capability)
+has_lib() {  # has_lib NAME: the dynamic linker finds NAME
+    local c
+    for c in ldconfig /sbin/ldconfig /usr/sbin/ldconfig; do
+        if command -v "$c" >/dev/null 2>&1; then "$c" -p 2>/dev/null | grep -q "[[:space:]]$1 "; return; fi
+    done
+    for c in /lib/x86_64-linux-gnu /usr/lib/x86_64-linux-gnu /usr/lib64 /usr/lib /lib64; do
+        [ -e "$c/$1" ] && return 0
+    done
+    return 1
+}
 vk_setup="system loader and drivers"
-if ! { ldconfig -p 2>/dev/null | grep -q 'libvulkan\.so\.1'; } && [ -f "$bundle/lib/libvulkan.so.1" ]; then
+if ! has_lib libvulkan.so.1 && [ -f "$bundle/lib/libvulkan.so.1" ]; then
     export LD_LIBRARY_PATH="$bundle/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
     vk_setup="bundled libvulkan.so.1 (the machine has no Vulkan loader)"
 fi
@@ -115,7 +125,7 @@ for f in /usr/share/vulkan/icd.d/*.json /etc/vulkan/icd.d/*.json /usr/local/shar
     [ -f "$f" ] && have_icd=1
 done
 if [ "$have_icd" = 0 ] && [ -z "${VK_ICD_FILENAMES:-}${VK_DRIVER_FILES:-}" ]; then
-    if ldconfig -p 2>/dev/null | grep -q 'libGLX_nvidia\.so\.0'; then
+    if has_lib libGLX_nvidia.so.0; then
         printf '{"file_format_version": "1.0.0", "ICD": {"library_path": "libGLX_nvidia.so.0", "api_version": "1.3.0"}}\n' \
             > "$work/nvidia_icd.json"
         export VK_ICD_FILENAMES="$work/nvidia_icd.json" VK_DRIVER_FILES="$work/nvidia_icd.json"
