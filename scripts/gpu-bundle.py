@@ -309,9 +309,13 @@ def vulkan_loader(out: Path) -> str | None:
 
 
 def git_commit() -> str | None:
+    """HEAD of the repository the scripts come from, with " (modified)" when its files differ."""
     with contextlib.suppress(Exception):
-        return subprocess.run(["git", "-C", str(REPO), "rev-parse", "HEAD"], capture_output=True,
+        head = subprocess.run(["git", "-C", str(REPO), "rev-parse", "HEAD"], capture_output=True,
                               text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(REPO), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, check=True).stdout.strip()
+        return head + (" (modified)" if dirty else "")
     return None
 
 
