@@ -14,8 +14,10 @@
 //! - [`Gpu::read_f32`] / [`Gpu::read_u32`] copy a buffer back (tests, CLI); hot paths keep their
 //!   own persistent staging buffers through [`Readback`].
 mod kernel;
+pub mod pipeline_cache;
 pub mod profiler;
 mod shaders;
+pub mod startup;
 mod tensor;
 
 pub use kernel::Kernel;
@@ -38,9 +40,21 @@ pub struct Gpu {
     pub info: wgpu::AdapterInfo,
     pub features: wgpu::Features,
     pub limits: wgpu::Limits,
-    pipelines: Arc<Mutex<HashMap<PipelineKey, wgpu::ComputePipeline>>>,
-    modules: Arc<Mutex<HashMap<String, wgpu::ShaderModule>>>,
+    pipelines: Arc<Mutex<HashMap<PipelineKey, Slot<wgpu::ComputePipeline>>>>,
+    modules: Arc<Mutex<HashMap<String, Slot<wgpu::ShaderModule>>>>,
     allocated: Arc<AllocCounter>,
+    startup: Arc<startup::Recorder>,
+    disk_cache: Option<Arc<pipeline_cache::DiskPipelineCache>>,
+}
+
+/// One cache entry, filled by the first thread that asks for it; the others wait on its lock
+/// instead of compiling the same pipeline again (sessions create their pipelines in parallel).
+type Slot<T> = Arc<Mutex<Option<T>>>;
+
+/// The entry of `map` for `key`, made empty if missing. The map's lock is held only for the
+/// lookup, so different keys are created concurrently.
+fn slot<K: std::hash::Hash + Eq, T>(map: &Mutex<HashMap<K, Slot<T>>>, key: K) -> Slot<T> {
+    map.lock().unwrap_or_else(|e| e.into_inner()).entry(key).or_default().clone()
 }
 
 /// Buffers made through this context's helpers (`storage*`, `uniform`, [`Readback`]), so a
@@ -86,8 +100,15 @@ impl Gpu {
         Self::with_adapter(wanted.as_deref())
     }
 
-    /// Open the adapter whose name contains `name` (case-insensitive), or the best one.
+    /// Open the adapter whose name contains `name` (case-insensitive), or the best one, with
+    /// the pipeline cache the environment names (`TAPVISION_PIPELINE_CACHE`, see
+    /// [`pipeline_cache`]).
     pub fn with_adapter(name: Option<&str>) -> Result<Gpu> {
+        Self::with_options(name, pipeline_cache::cache_dir_from_env().as_deref())
+    }
+
+    /// [`Gpu::with_adapter`] with the pipeline cache in `cache_dir` (`None`: no disk cache).
+    pub fn with_options(name: Option<&str>, cache_dir: Option<&std::path::Path>) -> Result<Gpu> {
         let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
         // Deployment is Vulkan (a Jetson, or lavapipe in CI); probing GL/EGL only adds noise.
         // `WGPU_BACKEND` still overrides this.
@@ -134,6 +155,11 @@ impl Gpu {
             | wgpu::Features::SHADER_F16
             | wgpu::Features::SHADER_INT64;
         let mut features = adapter.features() & optional;
+        // The disk pipeline cache where the backend has one (Vulkan).
+        let cache_dir = cache_dir.filter(|_| adapter.features().contains(wgpu::Features::PIPELINE_CACHE));
+        if cache_dir.is_some() {
+            features |= wgpu::Features::PIPELINE_CACHE;
+        }
         // TAPVISION_NO_INT64=1 runs the kernels a device without 64-bit shader integers runs
         // (the row-quad convolutions instead of the row-octet ones): before/after benchmarks.
         if std::env::var("TAPVISION_NO_INT64").is_ok_and(|v| v == "1") {
@@ -148,6 +174,7 @@ impl Gpu {
             trace: wgpu::Trace::Off,
         }))
         .map_err(|e| Error::Gpu(format!("cannot open {}: {e}", info.name)))?;
+        let disk_cache = cache_dir.map(|dir| Arc::new(pipeline_cache::DiskPipelineCache::open(&device, &info, dir)));
         Ok(Gpu {
             device,
             queue,
@@ -157,6 +184,8 @@ impl Gpu {
             pipelines: Default::default(),
             modules: Default::default(),
             allocated: Default::default(),
+            startup: Default::default(),
+            disk_cache,
         })
     }
 
@@ -186,11 +215,29 @@ impl Gpu {
         self.features.contains(wgpu::Features::SHADER_INT64)
     }
 
+    /// Every shader module and pipeline this context created so far, with its wall time.
+    pub fn startup_stats(&self) -> startup::StartupStats {
+        self.startup.stats()
+    }
+
+    /// The disk pipeline cache in use, if any (its file, what it loaded, why it ignored a file).
+    pub fn pipeline_cache(&self) -> Option<&pipeline_cache::DiskPipelineCache> {
+        self.disk_cache.as_deref()
+    }
+
+    /// Write the pipeline cache to disk (after start-up, once the pipelines exist). Returns
+    /// the bytes written; 0 without a cache or when the driver gives no data.
+    pub fn save_pipeline_cache(&self) -> Result<usize> {
+        self.disk_cache.as_ref().map_or(Ok(0), |c| c.save())
+    }
+
     fn module(&self, family: &str) -> Result<wgpu::ShaderModule> {
-        let mut modules = self.modules.lock().unwrap();
-        if let Some(m) = modules.get(family) {
+        let slot = slot(&self.modules, family.to_string());
+        let mut entry = slot.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(m) = entry.as_ref() {
             return Ok(m.clone());
         }
+        let t0 = std::time::Instant::now();
         let src = shader_source(family)?;
         // Every kernel guards its own indices; naga's extra bounds checks cost a lot on lavapipe.
         // TAPVISION_CHECKED_SHADERS=1 turns them back on for debugging.
@@ -206,22 +253,29 @@ impl Gpu {
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("shader {family}.wgsl: {e}")));
         }
-        modules.insert(family.to_string(), module.clone());
+        self.startup.record(family.to_string(), startup::CreateKind::Module, t0.elapsed());
+        *entry = Some(module.clone());
         Ok(module)
     }
 
     /// The compute pipeline for `entry` in `shaders/<family>.wgsl` with the given override
-    /// constants, compiled once per process (bind group layout taken from the shader).
+    /// constants, compiled once per process (bind group layout taken from the shader). Safe to
+    /// call from several threads: different pipelines compile concurrently, and a second
+    /// request for one being compiled waits for it.
     pub fn pipeline(&self, family: &str, entry: &str, constants: &[(&str, f64)]) -> Result<wgpu::ComputePipeline> {
         let key = PipelineKey {
             family: family.into(),
             entry: entry.into(),
             constants: constants.iter().map(|(k, v)| (k.to_string(), v.to_bits())).collect(),
         };
-        if let Some(p) = self.pipelines.lock().unwrap().get(&key) {
+        let slot = slot(&self.pipelines, key);
+        let mut cached = slot.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(p) = cached.as_ref() {
+            self.startup.reused();
             return Ok(p.clone());
         }
         let module = self.module(family)?;
+        let t0 = std::time::Instant::now();
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let pipeline = self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
             label: Some(&format!("{family}::{entry}")),
@@ -232,12 +286,18 @@ impl Gpu {
                 constants,
                 zero_initialize_workgroup_memory: false,
             },
-            cache: None,
+            cache: self.disk_cache.as_ref().map(|c| &c.cache),
         });
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("pipeline {family}::{entry}: {e}")));
         }
-        self.pipelines.lock().unwrap().insert(key, pipeline.clone());
+        let consts: Vec<String> = constants.iter().map(|(k, v)| format!("{k}={v}")).collect();
+        self.startup.record(
+            format!("{family}::{entry}[{}]", consts.join(",")),
+            startup::CreateKind::Pipeline,
+            t0.elapsed(),
+        );
+        *cached = Some(pipeline.clone());
         Ok(pipeline)
     }
 

@@ -220,38 +220,50 @@ impl Network {
             };
             Tensor::new(buf, r.c0 * r.h * r.w, [r.c, r.h, r.w])
         };
+        // The ops prepare their dispatches in parallel: each creates the pipelines it needs,
+        // and the driver's per-pipeline work (lavapipe: SPIR-V to NIR and its optimisation,
+        // about a second for a row-octet 3×3) is what start-up waits for. The order of the
+        // dispatches stays the graph's.
+        use rayon::prelude::*;
+        let per_op: Vec<Vec<Dispatch>> = graph
+            .ops
+            .par_iter()
+            .map(|op| -> Result<Vec<Dispatch>> {
+                let x = view(&op.inputs[0]);
+                let y = view(&op.output);
+                let label = op.label.as_str();
+                let ds = match &op.kind {
+                    OpKind::Conv { key, .. } => {
+                        let res = op.residual.as_ref().map(view);
+                        ops::conv2d(gpu, label, &x, self.conv(key)?, res.as_ref(), &y)?
+                    }
+                    OpKind::ConvT2x2 { key } => match self.weights.get(key) {
+                        Some(Uploaded::ConvT(wt)) => ops::conv_transpose2x2(gpu, label, &x, wt, &y)?,
+                        _ => return Err(Error::Model(format!("{key}: weights not uploaded"))),
+                    },
+                    OpKind::MaxPool { k, s, p } => ops::maxpool(gpu, label, &x, *k, *s, *p, &y)?,
+                    OpKind::Upsample { scale } => ops::upsample_nearest(gpu, label, &x, *scale, &y)?,
+                    OpKind::Copy => ops::copy(gpu, label, &x, &y)?,
+                    OpKind::HeadDecode { reg_max, stride, a0 } => {
+                        let cls = view(&op.inputs[1]);
+                        let mc = op.inputs.get(2).map(view);
+                        ops::head_decode(gpu, label, &x, &cls, mc.as_ref(), *reg_max, *stride, *a0, &y)?
+                    }
+                    OpKind::Focal { key } => match self.weights.get(key) {
+                        Some(Uploaded::Focal(wt)) => ops::focal_next(gpu, label, &x, wt, &y)?,
+                        _ => return Err(Error::Model(format!("{key}: weights not uploaded"))),
+                    },
+                    OpKind::Ema { key } => match self.weights.get(key) {
+                        Some(Uploaded::Ema(wt)) => ops::ema(gpu, label, &x, wt, &y)?,
+                        _ => return Err(Error::Model(format!("{key}: weights not uploaded"))),
+                    },
+                };
+                Ok(ds)
+            })
+            .collect::<Result<_>>()?;
         let mut dispatches = Vec::new();
         let mut dispatch_layers = Vec::new();
-        for op in &graph.ops {
-            let x = view(&op.inputs[0]);
-            let y = view(&op.output);
-            let label = op.label.as_str();
-            let ds = match &op.kind {
-                OpKind::Conv { key, .. } => {
-                    let res = op.residual.as_ref().map(view);
-                    ops::conv2d(gpu, label, &x, self.conv(key)?, res.as_ref(), &y)?
-                }
-                OpKind::ConvT2x2 { key } => match self.weights.get(key) {
-                    Some(Uploaded::ConvT(wt)) => ops::conv_transpose2x2(gpu, label, &x, wt, &y)?,
-                    _ => return Err(Error::Model(format!("{key}: weights not uploaded"))),
-                },
-                OpKind::MaxPool { k, s, p } => ops::maxpool(gpu, label, &x, *k, *s, *p, &y)?,
-                OpKind::Upsample { scale } => ops::upsample_nearest(gpu, label, &x, *scale, &y)?,
-                OpKind::Copy => ops::copy(gpu, label, &x, &y)?,
-                OpKind::HeadDecode { reg_max, stride, a0 } => {
-                    let cls = view(&op.inputs[1]);
-                    let mc = op.inputs.get(2).map(view);
-                    ops::head_decode(gpu, label, &x, &cls, mc.as_ref(), *reg_max, *stride, *a0, &y)?
-                }
-                OpKind::Focal { key } => match self.weights.get(key) {
-                    Some(Uploaded::Focal(wt)) => ops::focal_next(gpu, label, &x, wt, &y)?,
-                    _ => return Err(Error::Model(format!("{key}: weights not uploaded"))),
-                },
-                OpKind::Ema { key } => match self.weights.get(key) {
-                    Some(Uploaded::Ema(wt)) => ops::ema(gpu, label, &x, wt, &y)?,
-                    _ => return Err(Error::Model(format!("{key}: weights not uploaded"))),
-                },
-            };
+        for (op, ds) in graph.ops.iter().zip(per_op) {
             dispatch_layers.extend(std::iter::repeat_n(op.layer, ds.len()));
             dispatches.extend(ds);
         }
