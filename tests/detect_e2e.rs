@@ -139,7 +139,10 @@ fn detector_errors_are_clear() {
 fn cli_writes_json_and_overlays() {
     let out = std::env::temp_dir().join(format!("tapvision-detect-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
+    // The pipeline cache goes to a folder of the test's own, never the user's.
+    let cache = out.join("pipeline-cache");
     let status = std::process::Command::new(env!("CARGO_BIN_EXE_tapvision"))
+        .env("TAPVISION_PIPELINE_CACHE", &cache)
         .arg("detect")
         .arg("--weights")
         .arg(fixture("tiny_seg.safetensors"))
@@ -164,10 +167,15 @@ fn cli_writes_json_and_overlays() {
         let ov = image::open(out.join(format!("{stem}.overlay.png"))).unwrap();
         assert_eq!(ov.width(), img.width());
     }
+    // Where the backend has a pipeline cache, start-up saved it there.
+    if let Some(c) = tapvision::gpu::Gpu::with_options(None, Some(&cache)).unwrap().pipeline_cache() {
+        assert!(c.path().exists(), "{}", c.path().display());
+    }
     // An unreadable image is a one-line error and exit status 1.
     let bad = out.join("bad.png");
     std::fs::write(&bad, b"not a png").unwrap();
     let r = std::process::Command::new(env!("CARGO_BIN_EXE_tapvision"))
+        .env("TAPVISION_PIPELINE_CACHE", "off")
         .args(["detect", "--weights"])
         .arg(fixture("tiny_seg.safetensors"))
         .arg(&bad)

@@ -164,7 +164,9 @@ pub fn run(args: Args) -> Result<()> {
     let inputs: Vec<PathBuf> = images.iter().cloned().chain([args.weights.clone()]).collect();
     let writes: Vec<PathBuf> = images.iter().flat_map(|p| outputs_of(&args, p)).collect();
     outputs::refuse_overwriting_inputs(&inputs, &writes)?;
+    let mut startup = super::startup::Startup::begin();
     let gpu = Gpu::new()?;
+    startup.phase("device open");
     let opts = DetectOptions {
         imgsz: args.imgsz,
         square: args.square,
@@ -176,9 +178,15 @@ pub fn run(args: Args) -> Result<()> {
         retina_masks: !args.no_masks,
     };
     let mut det = Detector::new(&gpu, &args.weights, opts)?;
+    startup.phase("weights load and upload");
+    let mut startup = Some(startup);
     std::fs::create_dir_all(&args.out).map_err(|e| Error::io(&args.out, e))?;
     let bar = (images.len() > 1).then(|| {
-        let b = indicatif::ProgressBar::new(images.len() as u64);
+        // Hidden until start-up has ended, so the bar does not draw over its progress line.
+        let b = indicatif::ProgressBar::with_draw_target(
+            Some(images.len() as u64),
+            indicatif::ProgressDrawTarget::hidden(),
+        );
         b.set_style(
             indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} {msg} [{elapsed} < {eta}]")
                 .expect("static template"),
@@ -205,6 +213,15 @@ pub fn run(args: Args) -> Result<()> {
         }
         n_dets += dets.len();
         times.push(t);
+        // Start-up ends with the first image: on lavapipe the driver compiles each pipeline
+        // at its first dispatch, so the first forward pass is part of it.
+        if let Some(mut s) = startup.take() {
+            s.phase("first image (session and pipelines, first forward pass, post-processing, files)");
+            s.finish(&gpu);
+            if let Some(b) = &bar {
+                b.set_draw_target(indicatif::ProgressDrawTarget::stderr());
+            }
+        }
         if let Some(b) = &bar {
             b.inc(1);
         }

@@ -12,6 +12,7 @@ pub mod gallery;
 pub mod info;
 pub mod outputs;
 pub mod pose;
+pub mod startup;
 pub mod synth;
 pub mod values;
 

@@ -49,13 +49,18 @@ fn fnv64(parts: &[&[u8]]) -> u64 {
 
 /// The identity a cache file must carry: adapter, driver and tapvision build.
 pub fn cache_key(info: &wgpu::AdapterInfo) -> String {
+    let backend = format!("{:?}", info.backend);
+    key_from(&backend, info.vendor, info.device, &info.name, &info.driver, &info.driver_info)
+}
+
+fn key_from(backend: &str, vendor: u32, device: u32, name: &str, driver: &str, driver_info: &str) -> String {
     // Every embedded source with its includes expanded: any shader edit is a new build.
     let sources: Vec<String> =
         super::shader_names().map(|n| format!("{n}\n{}", super::shader_source(n).unwrap_or_default())).collect();
     let parts: Vec<&[u8]> = sources.iter().map(|s| s.as_bytes()).collect();
     let build = fnv64(&[env!("CARGO_PKG_VERSION").as_bytes(), &fnv64(&parts).to_le_bytes()]);
-    let driver = fnv64(&[info.name.as_bytes(), info.driver.as_bytes(), info.driver_info.as_bytes()]);
-    format!("{:?}-{:04x}-{:04x}-{driver:016x}-{build:016x}", info.backend, info.vendor, info.device).to_lowercase()
+    let driver = fnv64(&[name.as_bytes(), driver.as_bytes(), driver_info.as_bytes()]);
+    format!("{backend}-{vendor:04x}-{device:04x}-{driver:016x}-{build:016x}").to_lowercase()
 }
 
 /// A `wgpu::PipelineCache` tied to its file.
@@ -173,24 +178,11 @@ mod tests {
 
     #[test]
     fn key_names_adapter_driver_and_build() {
-        let mut info = wgpu::AdapterInfo {
-            name: "llvmpipe".into(),
-            vendor: 0x10005,
-            device: 0,
-            device_type: wgpu::DeviceType::Cpu,
-            device_pci_bus_id: String::new(),
-            driver: "llvmpipe".into(),
-            driver_info: "Mesa 22.3.6".into(),
-            backend: wgpu::Backend::Vulkan,
-            subgroup_min_size: 4,
-            subgroup_max_size: 4,
-            transient_saves_memory: None,
-        };
-        let k = cache_key(&info);
-        info.driver_info = "Mesa 23.0".into();
-        assert_ne!(cache_key(&info), k, "driver version is part of the key");
-        info.driver_info = "Mesa 22.3.6".into();
-        info.name = "other".into();
-        assert_ne!(cache_key(&info), k, "adapter name is part of the key");
+        let k = key_from("Vulkan", 0x10005, 0, "llvmpipe", "llvmpipe", "Mesa 22.3.6");
+        assert_eq!(k, key_from("Vulkan", 0x10005, 0, "llvmpipe", "llvmpipe", "Mesa 22.3.6"));
+        assert_ne!(k, key_from("Vulkan", 0x10005, 0, "llvmpipe", "llvmpipe", "Mesa 23.0.0"), "driver version");
+        assert_ne!(k, key_from("Vulkan", 0x10005, 0, "other", "llvmpipe", "Mesa 22.3.6"), "adapter name");
+        assert_ne!(k, key_from("Vulkan", 0x10de, 0, "llvmpipe", "llvmpipe", "Mesa 22.3.6"), "vendor");
+        assert!(k.starts_with("vulkan-10005-0000-"), "{k}");
     }
 }

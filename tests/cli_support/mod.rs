@@ -17,7 +17,13 @@ pub fn run<S: AsRef<OsStr>>(args: &[S]) -> Output {
     // A Vulkan loader without XDG_RUNTIME_DIR prints a warning of its own; give it a directory.
     let xdg = tmp("xdg", "runtime");
     std::fs::create_dir_all(&xdg).unwrap();
-    Command::new(env!("CARGO_BIN_EXE_tapvision")).env("XDG_RUNTIME_DIR", &xdg).args(args).output().unwrap()
+    // No pipeline cache: tests never write into the user's cache folder.
+    Command::new(env!("CARGO_BIN_EXE_tapvision"))
+        .env("XDG_RUNTIME_DIR", &xdg)
+        .env("TAPVISION_PIPELINE_CACHE", "off")
+        .args(args)
+        .output()
+        .unwrap()
 }
 
 /// Run the binary; it must fail with exactly one line on stderr, naming every `needles`.
