@@ -147,11 +147,14 @@ pub struct GpuOptions {
     pub kernels: Option<KernelTable>,
     /// Storage precision (`TAPVISION_PRECISION`, `--precision`).
     pub precision: Precision,
+    /// Folder of the disk pipeline cache (`TAPVISION_PIPELINE_CACHE`, else the user's cache
+    /// folder; `None`: no disk cache, the default for library users and tests).
+    pub pipeline_cache: Option<std::path::PathBuf>,
 }
 
 impl GpuOptions {
-    /// `TAPVISION_ADAPTER`, `TAPVISION_KERNELS` and `TAPVISION_PRECISION`; unset or empty
-    /// means the default.
+    /// `TAPVISION_ADAPTER`, `TAPVISION_KERNELS`, `TAPVISION_PRECISION` and
+    /// `TAPVISION_PIPELINE_CACHE`; unset or empty means the default.
     pub fn from_env() -> Result<GpuOptions> {
         let var = |k: &str| std::env::var(k).ok().filter(|s| !s.is_empty());
         let kernels = var("TAPVISION_KERNELS")
@@ -161,7 +164,12 @@ impl GpuOptions {
             .map(|s| Precision::parse(&s).map_err(|e| Error::input(format!("TAPVISION_PRECISION: {e}"))))
             .transpose()?
             .unwrap_or_default();
-        Ok(GpuOptions { adapter: var("TAPVISION_ADAPTER"), kernels, precision })
+        Ok(GpuOptions {
+            adapter: var("TAPVISION_ADAPTER"),
+            kernels,
+            precision,
+            pipeline_cache: super::pipeline_cache::cache_dir_from_env(),
+        })
     }
 
     /// The same options with `precision` where it is given (a CLI flag over the environment).
