@@ -27,6 +27,7 @@ struct Params {
     r_off: u32, has_res: u32, tiles_x: u32, n_tiles: u32,
 }
 
+alias Store = f32;
 //#include "include/conv_bindings"
 
 // x[row_base + ix], or 0 outside [0, w): the index is clamped so nothing is read out of range.

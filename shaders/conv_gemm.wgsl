@@ -48,6 +48,7 @@ struct Params {
     m_vec4: u32, n_len: u32, has_res: u32, r_off: u32,
 }
 
+alias Store = f32;
 //#include "include/conv_bindings"
 
 override KH: u32 = 3u;

@@ -24,6 +24,7 @@ struct Params {
     r_off: u32, _p0: u32, _p1: u32, _p2: u32,
 }
 
+alias Store = f32; // lavapipe table only: no f16 variant
 //#include "include/conv_bindings"
 
 const WG: u32 = 64u;

@@ -23,6 +23,7 @@ struct Params {
     tiles_x: u32, oh: u32, ow: u32, _p0: u32,
 }
 
+alias Store = f32;
 //#include "include/conv_bindings"
 
 // Kernel size and dilation are pipeline constants (one pipeline per shape, compiled once), so

@@ -327,23 +327,16 @@ fn tables_by_device() {
     }
 }
 
-/// The f16 variants of the gpu table's conv shaders parse and validate (the include that
-/// declares `Store` is expanded once per shader, so each declares it exactly once), and the
-/// lavapipe-only includers of the same bindings still declare it once, as f32.
+/// The gpu table's conv shaders have an f16 variant (tests/shaders_valid.rs validates every
+/// variant); the lavapipe-only conv_tiled, which shares their bindings, has none and refuses f16.
 #[test]
-fn f16_variants_validate() {
-    for name in ["conv_gemm", "conv", "dwconv", "conv_tiled"] {
-        let src = tapvision::gpu::shader_source(name).unwrap();
-        assert_eq!(src.matches(tapvision::gpu::STORE_F32).count(), 1, "{name}: the Store alias once");
-        if name == "conv_tiled" {
-            continue; // lavapipe-only, f32 only
-        }
-        let f16 = tapvision::gpu::store_variant(name, src, Precision::F16).unwrap();
-        let module =
-            naga::front::wgsl::parse_str(&f16).unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(&f16)));
-        let mut v = naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all());
-        if let Err(e) = v.validate(&module) {
-            panic!("{name} f16: {}", e.emit_to_string(&f16));
-        }
+fn f16_variants_exactly_where_the_gpu_table_needs_them() {
+    use tapvision::gpu::{has_f16_variant, shader_source, store_variant};
+    for name in ["conv_gemm", "conv", "dwconv"] {
+        assert!(has_f16_variant(&shader_source(name).unwrap()), "{name}: no f16 variant");
     }
+    let tiled = shader_source("conv_tiled").unwrap();
+    assert!(!has_f16_variant(&tiled), "conv_tiled is lavapipe-only");
+    let e = store_variant("conv_tiled", tiled, Precision::F16).unwrap_err().to_string();
+    assert!(e.contains("no f16 variant"), "{e}");
 }

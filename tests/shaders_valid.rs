@@ -2,7 +2,7 @@
 //! kernel fails here with its name rather than deep inside a pipeline build; so does the f16
 //! variant of every file that has one (`alias Store = f32;`, src/gpu/device_table.rs), and the
 //! variant with every device flag (`//#if subgroups` blocks).
-use tapvision::gpu::{shader_source_for, store_variant, Precision, SHADER_FLAGS, STORE_F32};
+use tapvision::gpu::{has_f16_variant, shader_source_for, store_variant, Precision, SHADER_FLAGS};
 
 #[test]
 fn every_shader_validates() {
@@ -22,7 +22,7 @@ fn every_shader_validates() {
         }
         variants.insert(0, (name.to_string(), plain));
         for (label, src) in variants.clone() {
-            if src.contains(STORE_F32) {
+            if has_f16_variant(&src) {
                 f16_count += 1;
                 match store_variant(name, src, Precision::F16) {
                     Ok(src) => variants.push((format!("{label} (f16)"), src)),

@@ -5,11 +5,12 @@
 // activations. The activations are all read_write: wgpu rejects one buffer bound both
 // read-only and writable in one dispatch, and C2f reads and writes slices of one buffer.
 //
-// Weights and activations are in the storage precision (`Store`: f32, or f16 on the gpu kernel
-// table, src/gpu/device_table.rs). The families of the gpu table (conv_gemm, conv, dwconv's
-// `dwconv`) load through f32(..) / vec4<f32>(..), store through Store(..) and accumulate in
-// f32; the lavapipe-only families (conv_tiled, dwconv_q) run in f32 only, where Store is f32.
-alias Store = f32;
+// Weights and activations are in the storage precision `Store`, which the including file
+// declares: `alias Store = f32;` in the families of the gpu table (conv_gemm, conv, dwconv's
+// `dwconv`), whose f16 variant makes it f16 (src/gpu/device_table.rs); they load through
+// f32(..) / vec4<f32>(..), store through Store(..) and accumulate in f32. The lavapipe-only
+// conv_tiled declares it with a comment on the same line, which marks a file without an f16
+// variant.
 
 @group(0) @binding(0) var<uniform> p: Params;
 @group(0) @binding(1) var<storage, read> wts: array<vec4<Store>>;

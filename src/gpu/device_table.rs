@@ -100,9 +100,17 @@ pub fn choose_table(kind: wgpu::DeviceType, limits: &wgpu::Limits) -> KernelTabl
     }
 }
 
-/// The line a shader that has an f16 variant declares.
+/// The line (alone on its line) a shader that has an f16 variant declares. A shader that uses
+/// `Store` but runs in f32 only (lavapipe's table) adds a comment to the line, so it is not this
+/// line.
 pub const STORE_F32: &str = "alias Store = f32;";
 const STORE_F16: &str = "alias Store = f16;";
+
+/// Whether `src` (an expanded shader) declares [`STORE_F32`] on a line of its own: it has an
+/// f16 variant.
+pub fn has_f16_variant(src: &str) -> bool {
+    src.lines().any(|l| l.trim() == STORE_F32)
+}
 
 /// The source of `family` for `precision`: unchanged for f32; for f16 the [`STORE_F32`] line
 /// becomes `alias Store = f16;` with `enable f16;` in front. A shader without the line has no
@@ -111,12 +119,13 @@ pub fn store_variant(family: &str, src: String, precision: Precision) -> Result<
     match precision {
         Precision::F32 => Ok(src),
         Precision::F16 => {
-            if src.matches(STORE_F32).count() != 1 {
+            if src.lines().filter(|l| l.trim() == STORE_F32).count() != 1 {
                 return Err(Error::Gpu(format!(
-                    "shader {family}.wgsl has no f16 variant (it does not declare `{STORE_F32}` once)"
+                    "shader {family}.wgsl has no f16 variant (it does not declare `{STORE_F32}` once, alone on its line)"
                 )));
             }
-            Ok(format!("enable f16;\n{}", src.replacen(STORE_F32, STORE_F16, 1)))
+            let body: Vec<&str> = src.lines().map(|l| if l.trim() == STORE_F32 { STORE_F16 } else { l }).collect();
+            Ok(format!("enable f16;\n{}\n", body.join("\n")))
         }
     }
 }

@@ -24,7 +24,8 @@ mod tensor;
 mod wgsl_include;
 
 pub use device_table::{
-    choose_table, load_store_bytes, store_bytes, store_variant, GpuOptions, KernelTable, Precision, STORE_F32,
+    choose_table, has_f16_variant, load_store_bytes, store_bytes, store_variant, GpuOptions, KernelTable, Precision,
+    STORE_F32,
 };
 pub use kernel::Kernel;
 pub use shader_types::{FieldLayout, ShaderOverrides, StructLayout};
