@@ -9,7 +9,7 @@
 //! output to f16: |got − ref| ≤ 2⁻¹⁰·|ref| + 2⁻²²·K·Σ|w·x| + 1e-6, where 2⁻¹¹ would be the
 //! rounding alone and Σ|w·x| (the sum of the magnitudes of the K products) bounds what the
 //! order of an f32 sum of K terms can change.
-use tapvision::gpu::{Dispatch, Gpu, GpuOptions, KernelTable, Precision, Tensor};
+use tapvision::gpu::{Gpu, GpuOptions, KernelTable, Precision, Tensor};
 use tapvision::nn::ops::{self, Act, ConvParams};
 
 #[path = "common/xorshift.rs"]
@@ -19,37 +19,9 @@ mod xorshift;
 mod conv_ref;
 use conv_ref::conv_ref;
 
-struct Rng(xorshift::Xorshift);
-impl Rng {
-    fn new(seed: u64) -> Rng {
-        Rng(xorshift::Xorshift(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1))
-    }
-    fn vec(&mut self, n: usize, lo: f32, hi: f32) -> Vec<f32> {
-        (0..n).map(|_| lo + (hi - lo) * self.0.unit_f32()).collect()
-    }
-}
-
-/// lavapipe (or whatever adapter there is) running the gpu kernel table in `precision`.
-fn gpu_table(precision: Precision) -> Gpu {
-    Gpu::with_options(&GpuOptions { kernels: Some(KernelTable::Gpu), precision, ..Default::default() })
-        .expect("a Vulkan adapter with SHADER_F16 (lavapipe has it)")
-}
-
-fn run(gpu: &Gpu, ds: &[Dispatch]) {
-    let mut enc = gpu.encoder();
-    {
-        let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: None, timestamp_writes: None });
-        for d in ds {
-            d.record(&mut pass);
-        }
-    }
-    gpu.submit_wait(enc).unwrap();
-}
-
-/// What the kernel reads of `v` in `precision`.
-fn stored(v: &[f32], precision: Precision) -> Vec<f32> {
-    tapvision::gpu::load_store_bytes(&tapvision::gpu::store_bytes(v, precision), precision)
-}
+#[path = "common/harness.rs"]
+mod harness;
+use harness::{gpu_table, run, stored, Rng};
 
 /// The family a dispatch label's kernel token names (`gemm3x3s1`, `dwconv7x7d3`, `conv3x3s2`).
 fn label_family(label: &str) -> &'static str {

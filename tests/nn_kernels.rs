@@ -2,7 +2,7 @@
 //! here, over shapes that hit the edges: odd sizes, stride 2 with odd input, groups = channels,
 //! dilation 3, channel counts that are not multiples of 4, channel-slice reads and writes
 //! (checking that nothing outside the slice changes), and input/output in one buffer.
-use tapvision::gpu::{Dispatch, Gpu, Tensor};
+use tapvision::gpu::{Gpu, Tensor};
 use tapvision::nn::ops::{self, Act, ConvParams};
 use tapvision::Error;
 
@@ -13,57 +13,18 @@ mod xorshift;
 
 #[path = "common/conv_ref.rs"]
 mod conv_ref;
-use conv_ref::{act64, conv_ref};
+use conv_ref::conv_ref;
 
-/// Uniform test values in [lo, hi).
-struct Rng(xorshift::Xorshift);
-impl Rng {
-    fn new(seed: u64) -> Rng {
-        Rng(xorshift::Xorshift(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1))
-    }
-    fn vec(&mut self, n: usize, lo: f32, hi: f32) -> Vec<f32> {
-        (0..n).map(|_| lo + (hi - lo) * self.0.unit_f32()).collect()
-    }
-}
+#[path = "common/harness.rs"]
+mod harness;
+use harness::{assert_close, read, run, Rng};
+
+#[path = "common/op_refs.rs"]
+mod op_refs;
+use op_refs::{convt_ref, ema_ref, focal_ref, head_ref, maxpool_ref, values, Rounding};
 
 fn gpu() -> Gpu {
     Gpu::new().expect("a Vulkan adapter (install mesa-vulkan-drivers)")
-}
-
-fn run(gpu: &Gpu, ds: &[Dispatch]) {
-    let mut enc = gpu.encoder();
-    {
-        let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: None, timestamp_writes: None });
-        for d in ds {
-            d.record(&mut pass);
-        }
-    }
-    gpu.submit_wait(enc).unwrap();
-}
-
-/// The first `len` floats of `buf` (buffers are allocated in whole octets, so may be longer).
-fn read(gpu: &Gpu, buf: &wgpu::Buffer, len: usize) -> Vec<f32> {
-    gpu.read_f32(buf, 0, len).unwrap()
-}
-
-/// Max error relative to max(1, |ref|), asserted below `tol`.
-fn assert_close(what: &str, got: &[f32], want: &[f64], tol: f64) {
-    assert_eq!(got.len(), want.len(), "{what}: length");
-    let mut worst = (0.0f64, 0usize);
-    for (i, (g, w)) in got.iter().zip(want).enumerate() {
-        let e = (*g as f64 - w).abs() / w.abs().max(1.0);
-        if !(e <= worst.0) {
-            worst = (e, i);
-        }
-    }
-    assert!(
-        worst.0 <= tol,
-        "{what}: worst relative error {:.3e} at {} (got {}, want {})",
-        worst.0,
-        worst.1,
-        got[worst.1],
-        want[worst.1]
-    );
 }
 
 /// One conv case: random x, weights, optional residual; x and y as fresh tensors. Returns the
@@ -558,19 +519,7 @@ fn convt_case_on(seed: u64, ci: usize, co: usize, h: usize, w: usize, kernels: &
     let wt = rng.vec(ci * co * 4, -0.5, 0.5);
     let b = rng.vec(co, -0.5, 0.5);
     let (oh, ow) = (2 * h, 2 * w);
-    let mut want = vec![0f64; co * oh * ow];
-    for o in 0..co {
-        for yy in 0..oh {
-            for xx in 0..ow {
-                let mut acc = b[o] as f64;
-                for c in 0..ci {
-                    acc +=
-                        x[(c * h + yy / 2) * w + xx / 2] as f64 * wt[((c * co + o) * 2 + yy % 2) * 2 + xx % 2] as f64;
-                }
-                want[(o * oh + yy) * ow + xx] = acc;
-            }
-        }
-    }
+    let want = convt_ref(&x, ci, h, w, &wt, &b, co);
     let cw = ops::upload_convt2x2(&g, "proto.up", &wt, &b, ci as u32, co as u32).unwrap();
     let xt = Tensor::new(g.storage_init("x", &x), 0, [ci as u32, h as u32, w as u32]);
     let plane = oh * ow;
@@ -600,29 +549,6 @@ fn convt2x2_matches_reference_into_a_slice() {
 }
 
 // ---------- pooling, upsample, copy ----------
-
-fn maxpool_ref(x: &[f32], c: usize, h: usize, w: usize, k: usize, s: usize, pad: usize) -> (Vec<f64>, usize, usize) {
-    let oh = (h + 2 * pad - k) / s + 1;
-    let ow = (w + 2 * pad - k) / s + 1;
-    let mut y = vec![0f64; c * oh * ow];
-    for ch in 0..c {
-        for oy in 0..oh {
-            for ox in 0..ow {
-                let mut m = f64::NEG_INFINITY;
-                for ky in 0..k {
-                    for kx in 0..k {
-                        let (iy, ix) = ((oy * s + ky) as i64 - pad as i64, (ox * s + kx) as i64 - pad as i64);
-                        if iy >= 0 && ix >= 0 && (iy as usize) < h && (ix as usize) < w {
-                            m = m.max(x[(ch * h + iy as usize) * w + ix as usize] as f64);
-                        }
-                    }
-                }
-                y[(ch * oh + oy) * ow + ox] = m;
-            }
-        }
-    }
-    (y, oh, ow)
-}
 
 #[test]
 fn maxpool_sppf_and_strided() {
@@ -737,47 +663,6 @@ fn upsample_copy_case(seed: u64, w: usize, entry: &str) {
 
 // ---------- head decode ----------
 
-/// ultralytics' export-mode decode for one level, in f64, into a [4+nc+nm, a_total] array.
-#[allow(clippy::too_many_arguments)]
-fn head_ref(
-    out: &mut [f64],
-    a_total: usize,
-    a0: usize,
-    bx: &[f32],
-    cl: &[f32],
-    mc: Option<&[f32]>,
-    nc: usize,
-    nm: usize,
-    h: usize,
-    w: usize,
-    reg: usize,
-    stride: f64,
-) {
-    let plane = h * w;
-    for i in 0..plane {
-        let (ax, ay) = ((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
-        let mut d = [0f64; 4];
-        for (side, ds) in d.iter_mut().enumerate() {
-            let logits: Vec<f64> = (0..reg).map(|k| bx[(side * reg + k) * plane + i] as f64).collect();
-            let m = logits.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-            let e: Vec<f64> = logits.iter().map(|l| (l - m).exp()).collect();
-            let s: f64 = e.iter().sum();
-            *ds = e.iter().enumerate().map(|(k, v)| k as f64 * v / s).sum();
-        }
-        let (x1, y1, x2, y2) = (ax - d[0], ay - d[1], ax + d[2], ay + d[3]);
-        let xywh = [(x1 + x2) / 2.0, (y1 + y2) / 2.0, x2 - x1, y2 - y1];
-        for r in 0..4 {
-            out[r * a_total + a0 + i] = xywh[r] * stride;
-        }
-        for c in 0..nc {
-            out[(4 + c) * a_total + a0 + i] = 1.0 / (1.0 + (-(cl[c * plane + i] as f64)).exp());
-        }
-        for c in 0..nm {
-            out[(4 + nc + c) * a_total + a0 + i] = mc.unwrap()[c * plane + i] as f64;
-        }
-    }
-}
-
 #[test]
 fn head_decode_two_levels_segment_and_detect() {
     let g = gpu();
@@ -860,36 +745,6 @@ fn cpu_erf_is_accurate() {
 
 // ---------- FocalNextBlock ----------
 
-#[allow(clippy::too_many_arguments)]
-fn focal_ref(x: &[f32], c: usize, h: usize, w: usize, t: &ops::FocalTensors) -> Vec<f64> {
-    let dw = ConvParams { kh: 7, kw: 7, stride: 1, pad: 3, dilation: 1, groups: c as u32, act: Act::None };
-    let (a, _, _) = conv_ref(x, c, h, w, t.dw_w, t.dw_b, c, dw, Some(x));
-    let a32: Vec<f32> = a.iter().map(|&v| v as f32).collect();
-    let (b, _, _) = conv_ref(&a32, c, h, w, t.dw3_w, t.dw3_b, c, ConvParams { pad: 9, dilation: 3, ..dw }, Some(&a32));
-    let plane = h * w;
-    let mut out = vec![0f64; c * plane];
-    for i in 0..plane {
-        let v: Vec<f64> = (0..c).map(|ch| b[ch * plane + i]).collect();
-        let mean = v.iter().sum::<f64>() / c as f64;
-        let var = v.iter().map(|z| (z - mean) * (z - mean)).sum::<f64>() / c as f64;
-        let n: Vec<f64> =
-            (0..c).map(|ch| (v[ch] - mean) / (var + 1e-6).sqrt() * t.norm_w[ch] as f64 + t.norm_b[ch] as f64).collect();
-        let hid: Vec<f64> = (0..4 * c)
-            .map(|j| {
-                act64(Act::Gelu, t.pw1_b[j] as f64 + (0..c).map(|k| t.pw1_w[j * c + k] as f64 * n[k]).sum::<f64>())
-            })
-            .collect();
-        for o in 0..c {
-            let mut z = t.pw2_b[o] as f64 + (0..4 * c).map(|j| t.pw2_w[o * 4 * c + j] as f64 * hid[j]).sum::<f64>();
-            if let Some(g) = t.gamma {
-                z *= g[o] as f64;
-            }
-            out[o * plane + i] = x[o * plane + i] as f64 + z;
-        }
-    }
-    out
-}
-
 fn focal_case(g: &Gpu, seed: u64, c: usize, h: usize, w: usize, with_gamma: bool) {
     let mut rng = Rng::new(seed);
     let x = rng.vec(c * h * w, -1.0, 1.0);
@@ -920,7 +775,7 @@ fn focal_case(g: &Gpu, seed: u64, c: usize, h: usize, w: usize, with_gamma: bool
         pw2_b: &v[9],
         gamma: with_gamma.then_some(&v[10][..]),
     };
-    let want = focal_ref(&x, c, h, w, &t);
+    let want = values(&focal_ref(&x, c, h, w, &t, &Rounding::EXACT));
     let fw = ops::upload_focal(g, "m.2.m.0", &t).unwrap();
     // input and output as slices of one concat buffer, as inside a CFB
     let plane = h * w;
@@ -974,62 +829,6 @@ fn focal_rejects_bad_tensors() {
 
 // ---------- EMA ----------
 
-fn ema_ref(x: &[f32], c: usize, h: usize, w: usize, t: &ops::EmaTensors) -> Vec<f64> {
-    let cg = t.gn_w.len();
-    let groups = c / cg;
-    let n = h * w;
-    let sig = |v: f64| 1.0 / (1.0 + (-v).exp());
-    let mut out = vec![0f64; c * n];
-    for k in 0..groups {
-        let g: Vec<f64> = x[k * cg * n..(k + 1) * cg * n].iter().map(|&v| v as f64).collect();
-        // directional pools
-        let ph: Vec<Vec<f64>> = (0..cg)
-            .map(|ch| (0..h).map(|yy| (0..w).map(|xx| g[ch * n + yy * w + xx]).sum::<f64>() / w as f64).collect())
-            .collect();
-        let pw: Vec<Vec<f64>> = (0..cg)
-            .map(|ch| (0..w).map(|xx| (0..h).map(|yy| g[ch * n + yy * w + xx]).sum::<f64>() / h as f64).collect())
-            .collect();
-        let c1 = |o: usize, src: &Vec<Vec<f64>>, j: usize| {
-            t.conv1x1_b[o] as f64 + (0..cg).map(|i| t.conv1x1_w[o * cg + i] as f64 * src[i][j]).sum::<f64>()
-        };
-        let mut gated = vec![0f64; cg * n];
-        for o in 0..cg {
-            for yy in 0..h {
-                for xx in 0..w {
-                    gated[o * n + yy * w + xx] = g[o * n + yy * w + xx] * sig(c1(o, &ph, yy)) * sig(c1(o, &pw, xx));
-                }
-            }
-        }
-        // GroupNorm(num_groups = num_channels): per channel over h*w
-        let mut x1 = vec![0f64; cg * n];
-        for o in 0..cg {
-            let s = &gated[o * n..(o + 1) * n];
-            let mean = s.iter().sum::<f64>() / n as f64;
-            let var = s.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n as f64;
-            for i in 0..n {
-                x1[o * n + i] = (s[i] - mean) / (var + 1e-5).sqrt() * t.gn_w[o] as f64 + t.gn_b[o] as f64;
-            }
-        }
-        let g32: Vec<f32> = g.iter().map(|&v| v as f32).collect();
-        let (x2, _, _) = conv_ref(&g32, cg, h, w, t.conv3x3_w, t.conv3x3_b, cg, cp(3, 1, 1, 1, 1, Act::None), None);
-        let softmax = |v: Vec<f64>| {
-            let m = v.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-            let e: Vec<f64> = v.iter().map(|z| (z - m).exp()).collect();
-            let s: f64 = e.iter().sum();
-            e.into_iter().map(|z| z / s).collect::<Vec<f64>>()
-        };
-        let s1 = softmax((0..cg).map(|o| x1[o * n..(o + 1) * n].iter().sum::<f64>() / n as f64).collect());
-        let s2 = softmax((0..cg).map(|o| x2[o * n..(o + 1) * n].iter().sum::<f64>() / n as f64).collect());
-        for i in 0..n {
-            let wm: f64 = (0..cg).map(|o| s1[o] * x2[o * n + i] + s2[o] * x1[o * n + i]).sum();
-            for o in 0..cg {
-                out[(k * cg + o) * n + i] = g[o * n + i] * sig(wm);
-            }
-        }
-    }
-    out
-}
-
 fn ema_case(g: &Gpu, seed: u64, c: usize, cg: usize, h: usize, w: usize) {
     ema_case_at(g, seed, c, cg, h, w, 2);
 }
@@ -1056,7 +855,7 @@ fn ema_case_at(g: &Gpu, seed: u64, c: usize, cg: usize, h: usize, w: usize, x_ch
         conv3x3_w: &v[4],
         conv3x3_b: &v[5],
     };
-    let want = ema_ref(&x, c, h, w, &t);
+    let want = values(&ema_ref(&x, c, h, w, &t, &Rounding::EXACT));
     let ew = ops::upload_ema(g, "m.21", &t).unwrap();
     assert_eq!((ew.groups as usize, ew.cg as usize), (c / cg, cg));
     // input as a slice at a non-zero offset, output as a slice of another buffer
