@@ -115,9 +115,12 @@ fn main() {
     let rig = Rig::kinect_v2();
     put(&out.join("camera_json"), "kinect_v2.json", serde_json::to_string_pretty(&rig).unwrap().as_bytes());
     let mut distorted = rig.with_color_size(960, 540);
-    distorted.color.distortion = Some([0.1, -0.05, 0.001, -0.001, 0.01]);
+    distorted.color.distortion = Some([0.1, -0.05, 0.001, -0.001, 0.01].into());
     distorted.depth.depth_unit_mm = 0.25;
     put(&out.join("camera_json"), "distorted.json", serde_json::to_string(&distorted).unwrap().as_bytes());
+    distorted.color.distortion = Some([0.5, -2.6, 1e-3, -5e-4, 1.5, 0.4, -2.4, 1.4].into());
+    distorted.depth.pinhole.distortion = Some([5.62, 3.52, 2.8e-5, -7.4e-5, 0.17, 5.95, 5.33, 0.92].into());
+    put(&out.join("camera_json"), "rational.json", serde_json::to_string(&distorted).unwrap().as_bytes());
     put(
         &out.join("camera_json"),
         "base_from_camera.json",
@@ -135,7 +138,9 @@ fn main() {
         (0u8, "ros_color.yaml"),
         (0, "ros_depth.yaml"),
         (1, "open3d_color.json"),
+        (0, "ros_color_rational.yaml"),
         (2, "k4a_calibration.json"),
+        (2, "k4a_calibration_rational.json"),
         (3, "realsense.json"),
         (4, "depth_to_color.yaml"),
     ] {

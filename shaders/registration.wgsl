@@ -2,7 +2,7 @@
 //
 // `register_depth`: back-project the depth pixel along its ray (a per-pixel ray table computed on the
 //   CPU, so depth-camera undistortion costs nothing here), move it into the colour camera
-//   (p_c = R·p + t), project it (OpenCV distortion optional), round to the nearest colour pixel
+//   (p_c = R·p + t), project it (OpenCV distortion optional: Brown–Conrady or rational), round to the nearest colour pixel
 //   (floor(x + 0.5), as the Kinect SDK users do) and read the instance-mask class bits there.
 //   Outputs: the 3D point in the depth frame (w = 1 valid, 0 no depth) and a flag word:
 //   bit 31 valid depth, bit 30 inside the colour image, bits 0..3 the class bits of the chosen
@@ -42,6 +42,8 @@ struct Params {
     depth_fy: f32,
     // 1: depth pixel i is colour pixel i (depth registered to colour by the driver)
     registered: u32,
+    // rational colour distortion k4 k5 k6 (0 for Brown–Conrady), w unused
+    rational: vec4<f32>,
     // rows of [R | t]
     r0: vec4<f32>,
     r1: vec4<f32>,
@@ -79,13 +81,23 @@ fn to_color(q: vec3<f32>) -> vec3<f32> {
     return vec3<f32>(dot(p.r0.xyz, q) + p.r0.w, dot(p.r1.xyz, q) + p.r1.w, dot(p.r2.xyz, q) + p.r2.w);
 }
 
-// Colour pixel coordinates (continuous, pixel centres at integers) of a colour-frame point.
+// Far outside every image: where the distortion model folds over (see `project`).
+const NOWHERE: vec2<f32> = vec2<f32>(-1e9, -1e9);
+
+// Colour pixel coordinates (continuous, pixel centres at integers) of a colour-frame point, as
+// OpenCV's projectPoints with the rational model (k4 = k5 = k6 = 0 is Brown–Conrady); NOWHERE
+// where the radial numerator or denominator is not positive (Intrinsics::project's None).
 fn project(c: vec3<f32>) -> vec2<f32> {
     var x = c.x / c.z;
     var y = c.y / c.z;
     if (p.has_distortion != 0u) {
         let r2 = x * x + y * y;
-        let radial = 1.0 + r2 * (p.dist.x + r2 * (p.dist.y + r2 * p.k3));
+        let num = 1.0 + r2 * (p.dist.x + r2 * (p.dist.y + r2 * p.k3));
+        let den = 1.0 + r2 * (p.rational.x + r2 * (p.rational.y + r2 * p.rational.z));
+        if (!(num > 0.0 && den > 0.0)) {
+            return NOWHERE;
+        }
+        let radial = num / den;
         let k1p = p.dist.z;
         let k2p = p.dist.w;
         let xd = x * radial + 2.0 * k1p * x * y + k2p * (r2 + 2.0 * x * x);

@@ -74,9 +74,22 @@ fn test_rig(distortion: bool) -> Rig {
     rig.depth.pinhole.fy *= 1.01;
     rig.color.cy -= 2.3;
     if distortion {
-        rig.depth.pinhole.distortion = Some([0.09, -0.27, 0.001, -0.002, 0.095]);
-        rig.color.distortion = Some([0.02, -0.05, 0.0005, 0.0003, 0.01]);
+        rig.depth.pinhole.distortion = Some([0.09, -0.27, 0.001, -0.002, 0.095].into());
+        rig.color.distortion = Some([0.02, -0.05, 0.0005, 0.0003, 0.01].into());
     }
+    rig
+}
+
+/// Rational coefficients [k1, k2, p1, p2, k3, k4, k5, k6] of the magnitudes an Azure Kinect
+/// reports: colour (k1..k3 and k4..k6 nearly cancel) and depth (wide angle, all positive).
+const RATIONAL_COLOR: [f64; 8] = [0.5, -2.6, 1e-3, -5e-4, 1.5, 0.4, -2.4, 1.4];
+const RATIONAL_DEPTH: [f64; 8] = [5.62, 3.52, 2.8e-5, -7.4e-5, 0.17, 5.95, 5.33, 0.92];
+
+/// `rig` with the rational model on both cameras.
+fn rational(mut rig: Rig) -> Rig {
+    rig.color.distortion = Some(RATIONAL_COLOR.into());
+    rig.depth.pinhole.distortion = Some(RATIONAL_DEPTH.into());
+    rig.validate().unwrap();
     rig
 }
 
@@ -120,14 +133,28 @@ fn assert_rig_close(a: &Rig, b: &Rig, what: &str) {
 
 // --- writers: a rig in each format, from the format's documentation ---
 
+/// A camera's CameraInfo YAML: plumb_bob for Brown–Conrady (or none), rational_polynomial for
+/// the rational model.
 fn ros_yaml(c: &Intrinsics, name: &str) -> String {
-    let d = c.distortion.unwrap_or([0.0; 5]);
+    let d: Vec<f64> = c.distortion.map(|d| d.coefficients().to_vec()).unwrap_or(vec![0.0; 5]);
+    let model = if d.len() == 8 { "rational_polynomial" } else { "plumb_bob" };
+    let data = d.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(", ");
     format!(
         "image_width: {}\nimage_height: {}\ncamera_name: {name}\ncamera_matrix:\n  rows: 3\n  cols: 3\n  data: [{}, 0, {}, 0, {}, {}, 0, 0, 1]\n\
-         distortion_model: plumb_bob\ndistortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [{}, {}, {}, {}, {}]\n\
+         distortion_model: {model}\ndistortion_coefficients:\n  rows: 1\n  cols: {}\n  data: [{data}]\n\
          rectification_matrix:\n  rows: 3\n  cols: 3\n  data: [1, 0, 0, 0, 1, 0, 0, 0, 1]\n\
          projection_matrix:\n  rows: 3\n  cols: 4\n  data: [{}, 0, {}, 0, 0, {}, {}, 0, 0, 0, 1, 0]\n",
-        c.width, c.height, c.fx, c.cx, c.fy, c.cy, d[0], d[1], d[2], d[3], d[4], c.fx, c.cx, c.fy, c.cy
+        c.width,
+        c.height,
+        c.fx,
+        c.cx,
+        c.fy,
+        c.cy,
+        d.len(),
+        c.fx,
+        c.cx,
+        c.fy,
+        c.cy
     )
 }
 
@@ -181,10 +208,11 @@ fn k4a_camera(
     r: [f64; 9],
     t: [f64; 3],
 ) -> Value {
-    let d = c.distortion.unwrap_or([0.0; 5]);
+    // [k1, k2, p1, p2, k3, k4, k5, k6] into [.., k1, k2, k3, k4, k5, k6, codx, cody, p2, p1].
+    let d = c.distortion.map(|d| d.rational()).unwrap_or([0.0; 8]);
     let cx = (c.cx + 0.5 + crop[0]) / binned[0];
     let cy = (c.cy + 0.5 + crop[1]) / binned[1];
-    let params = [cx, cy, c.fx / binned[0], c.fy / binned[1], d[0], d[1], d[4], 0.0, 0.0, 0.0, 0.0, 0.0, d[3], d[2]];
+    let params = [cx, cy, c.fx / binned[0], c.fy / binned[1], d[0], d[1], d[4], d[5], d[6], d[7], 0.0, 0.0, d[3], d[2]];
     json!({
         "Intrinsics": {"ModelParameterCount": 14, "ModelParameters": params,
                        "ModelType": "CALIBRATION_LensDistortionModelBrownConrady"},
@@ -228,8 +256,8 @@ fn write_k4a(rig: &Rig, d: &Path) -> Vec<String> {
 
 fn rs_intrinsics(c: &Intrinsics) -> Value {
     let (model, coeffs) = match c.distortion {
-        Some(d) => ("Brown Conrady", d),
-        None => ("None", [0.0; 5]),
+        Some(d) => ("Brown Conrady", d.coefficients().to_vec()),
+        None => ("None", vec![0.0; 5]),
     };
     json!({"width": c.width, "height": c.height, "ppx": c.cx, "ppy": c.cy, "fx": c.fx, "fy": c.fy,
            "model": model, "coeffs": coeffs})
@@ -325,6 +353,14 @@ fn ros_camera_info_round_trip_solves_the_same_poses() {
     round_trip("ros", &test_rig(true), write_ros);
 }
 
+/// rational_polynomial with non-zero k4..k6 on both cameras: the frame is rendered through
+/// the rational model (synth casts each pixel's undistorted ray), so the imported rig must carry
+/// all eight coefficients for the poses to agree.
+#[test]
+fn ros_rational_round_trip_solves_the_same_poses() {
+    round_trip("ros-rational", &rational(test_rig(true)), write_ros);
+}
+
 #[test]
 fn open3d_round_trip_solves_the_same_poses() {
     round_trip("open3d", &test_rig(false), write_open3d);
@@ -333,6 +369,12 @@ fn open3d_round_trip_solves_the_same_poses() {
 #[test]
 fn k4a_round_trip_solves_the_same_poses() {
     round_trip("k4a", &k4a_rig(), write_k4a);
+}
+
+/// k4a ModelParameters with non-zero k4..k6 (what real Azure Kinect / Femto calibrations hold).
+#[test]
+fn k4a_rational_round_trip_solves_the_same_poses() {
+    round_trip("k4a-rational", &rational(k4a_rig()), write_k4a);
 }
 
 #[test]
@@ -425,7 +467,7 @@ fn fixtures_import_with_their_documented_conventions() {
         &out,
     );
     assert_eq!((rig.color.width, rig.color.fx, rig.color.cx, rig.color.cy), (640, 615.0, 320.5, 240.25));
-    assert_eq!(rig.color.distortion, Some([0.1, -0.2, 0.001, 0.002, 0.03]));
+    assert_eq!(rig.color.distortion, Some([0.1, -0.2, 0.001, 0.002, 0.03].into()));
     assert_eq!(rig.depth.pinhole.distortion, None, "rational_polynomial with zero coefficients");
     assert!((rig.depth_to_color.translation_mm[0] - 15.0).abs() < 1e-9, "metres to mm");
     let reg = import(&["--from", "ros", "--color", s(&fixture("ros_color.yaml")), "--registered"], &out);
@@ -441,13 +483,22 @@ fn fixtures_import_with_their_documented_conventions() {
     assert_eq!((k.color.width, k.color.height, k.color.fx, k.color.cy), (1920, 1080, 960.0, 539.5));
     assert!((k.color.fy - 960.0).abs() < 1e-9);
     // ModelParameters hold p2 before p1.
-    assert_eq!(k.color.distortion, Some([0.1, -0.05, 0.002, 0.001, 0.01]));
+    assert_eq!(k.color.distortion, Some([0.1, -0.05, 0.002, 0.001, 0.01].into()));
     assert!((k.depth_to_color.translation_mm[0] + 32.0).abs() < 1e-9, "{:?}", k.depth_to_color);
     let kw = import(
         &["--from", "k4a", "--calibration", s(&fixture("k4a_calibration.json")), "--depth-mode", "wfov2x2binned"],
         &out,
     );
     assert_eq!((kw.depth.pinhole.width, kw.depth.pinhole.fx, kw.depth.pinhole.cx), (512, 256.0, 255.5));
+
+    // The rational model: all eight coefficients kept, k4a's p2-before-p1 order undone.
+    let rr = import(&["--from", "ros", "--color", s(&fixture("ros_color_rational.yaml")), "--registered"], &out);
+    assert_eq!(rr.color.distortion, Some([0.5, -2.6, 0.001, -0.0005, 1.5, 0.4, -2.4, 1.4].into()));
+    let written: Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(written["color"]["distortion"].as_array().unwrap().len(), 8);
+    let kr = import(&["--from", "k4a", "--calibration", s(&fixture("k4a_calibration_rational.json"))], &out);
+    assert_eq!(kr.color.distortion, Some([0.5, -2.6, 0.001, -0.0005, 1.5, 0.4, -2.4, 1.4].into()));
+    assert_eq!(kr.depth.pinhole.distortion, Some([5.62, 3.52, 2.8e-5, -7.4e-5, 0.17, 5.95, 5.33, 0.92].into()));
 
     let r = import(&["--from", "realsense", "--calibration", s(&fixture("realsense.json"))], &out);
     assert_eq!(r.depth.depth_unit_mm, 1.0);
@@ -484,6 +535,28 @@ fn bad_calibrations_fail_in_one_line_naming_file_and_field() {
     fails(
         &["camera", "import", "--from", "ros", "--color", &model, "--registered", "--out", o],
         &["model.yaml", "equidistant"],
+    );
+    for (n, data) in [(6, "[0.1, -0.2, 0.001, 0.002, 0.03, 0.1]"), (9, "[0.1, -0.2, 0.001, 0.002, 0.03, 0, 0, 0, 0]")] {
+        let name = format!("rational{n}.yaml");
+        let p = write(
+            &name,
+            &ros.replace("plumb_bob", "rational_polynomial").replace("[0.1, -0.2, 0.001, 0.002, 0.03]", data),
+        );
+        fails(
+            &["camera", "import", "--from", "ros", "--color", &p, "--registered", "--out", o],
+            &[&name, "distortion_coefficients.data", "must hold 8 numbers", &format!("got {n}")],
+        );
+    }
+    // 1 − 2.5r² vanishes at r = 0.63, inside this 640x480 image at f = 615 (corner radius 0.65
+    // distorted, further undistorted): a pole of the model in the image.
+    let pole = write(
+        "pole.yaml",
+        &ros.replace("plumb_bob", "rational_polynomial")
+            .replace("[0.1, -0.2, 0.001, 0.002, 0.03]", "[0, 0, 0, 0, 0, -2.5, 0, 0]"),
+    );
+    fails(
+        &["camera", "import", "--from", "ros", "--color", &pole, "--registered", "--out", o],
+        &["pole.yaml", "`color.distortion`", "denominator", "cannot be inverted"],
     );
     let nan = write("nan.yaml", &ros.replace("615.0", ".nan"));
     fails(

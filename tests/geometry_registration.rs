@@ -13,8 +13,8 @@ fn test_rig() -> Rig {
     rig.depth.pinhole.fy /= 4.0;
     rig.depth.pinhole.cx = (rig.depth.pinhole.cx + 0.5) / 4.0 - 0.5;
     rig.depth.pinhole.cy = (rig.depth.pinhole.cy + 0.5) / 4.0 - 0.5;
-    rig.depth.pinhole.distortion = Some([0.09, -0.27, 0.001, -0.002, 0.095]);
-    rig.color.distortion = Some([0.02, -0.05, 0.0005, 0.0003, 0.01]);
+    rig.depth.pinhole.distortion = Some([0.09, -0.27, 0.001, -0.002, 0.095].into());
+    rig.color.distortion = Some([0.02, -0.05, 0.0005, 0.0003, 0.01].into());
     let (a, b) = (0.03f64, -0.02f64); // small rotations about y and x
     rig.depth_to_color.rotation = [
         a.cos(),
@@ -47,10 +47,42 @@ fn test_depth(rig: &Rig) -> DepthImage {
     img
 }
 
+/// The test rig with the rational model on both cameras: colour coefficients of the magnitude an
+/// Azure Kinect's colour camera reports (k1..k3 and k4..k6 nearly cancelling), depth ones like
+/// its depth camera's (large, all positive).
+fn rational_rig() -> Rig {
+    let mut rig = test_rig();
+    rig.color.distortion = Some([0.5, -2.6, 1e-3, -5e-4, 1.5, 0.4, -2.4, 1.4].into());
+    rig.depth.pinhole.distortion = Some([5.62, 3.52, 2.8e-5, -7.4e-5, 0.17, 5.95, 5.33, 0.92].into());
+    rig.validate().unwrap();
+    rig
+}
+
 #[test]
 fn registration_matches_direct_cpu_computation() {
+    check_registration(&test_rig());
+}
+
+/// The rational model's projection on the GPU (f32) against camera.rs's (f64); a colour model
+/// without its k4..k6 lands elsewhere (the comparison would catch a kernel ignoring them).
+#[test]
+fn rational_registration_matches_direct_cpu_computation() {
+    let rig = rational_rig();
+    check_registration(&rig);
+    let mut brown = rig.clone();
+    let d = rig.color.distortion.unwrap().rational();
+    brown.color.distortion = Some([d[0], d[1], d[2], d[3], d[4]].into());
+    let p = rig.depth.pinhole.unproject(20.0, 15.0, 900.0);
+    let (a, b) = (
+        rig.color.project(rig.depth_to_color.apply(p)).unwrap(),
+        brown.color.project(brown.depth_to_color.apply(p)).unwrap(),
+    );
+    assert!((a[0] - b[0]).abs() + (a[1] - b[1]).abs() > 5.0, "k4..k6 move a corner point: {a:?} vs {b:?}");
+}
+
+fn check_registration(rig: &Rig) {
     let gpu = Gpu::new().unwrap();
-    let rig = test_rig();
+    let rig = rig.clone();
     let depth = test_depth(&rig);
     let (cw, ch) = (rig.color.width, rig.color.height);
     // Class bits: a checkerboard of trunk / tapped-area blocks so every wrong pixel shows.
@@ -77,7 +109,10 @@ fn registration_matches_direct_cpu_computation() {
             for k in 0..3 {
                 worst = worst.max((pts[i][k] as f64 - p[k]).abs());
             }
-            let uv = rig.color.project(rig.depth_to_color.apply(p)).unwrap();
+            let Some(uv) = rig.color.project(rig.depth_to_color.apply(p)) else {
+                assert_eq!(flags[i], FLAG_VALID, "pixel ({u}, {v}): the colour model folds there");
+                continue;
+            };
             let (fu, fv) = ((uv[0] + 0.5).floor(), (uv[1] + 0.5).floor());
             // f32 on the GPU: skip the pixels whose projection lies within 1e-3 px of a rounding edge.
             let near_edge = |x: f64| ((x + 0.5) - (x + 0.5).round()).abs() < 1e-3;

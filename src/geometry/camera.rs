@@ -1,5 +1,6 @@
 //! The RGB-D rig as `camera.json` describes it (docs/design.md §5): two pinhole cameras (optionally with
-//! OpenCV distortion k1 k2 p1 p2 k3) and the rigid transform p_color = R·p_depth + t, in mm.
+//! OpenCV distortion: Brown–Conrady k1 k2 p1 p2 k3, or the rational model k1 k2 p1 p2 k3 k4 k5 k6)
+//! and the rigid transform p_color = R·p_depth + t, in mm.
 //! Pixel (u, v) integer indices are pixel centres: x = (u − cx)·z/fx (Open3D/OpenCV convention).
 //!
 //! A *registered* rig (`"registered": true`) is one whose depth image the driver already
@@ -33,9 +34,9 @@ pub struct Intrinsics {
     pub fy: f64,
     pub cx: f64,
     pub cy: f64,
-    /// OpenCV order [k1, k2, p1, p2, k3]; absent = no distortion.
+    /// OpenCV order [k1, k2, p1, p2, k3] or [k1, k2, p1, p2, k3, k4, k5, k6]; absent = none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub distortion: Option<[f64; 5]>,
+    pub distortion: Option<Distortion>,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -73,14 +74,19 @@ pub struct Rig {
 pub const IDENTITY: [f64; 9] = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
 
 impl Intrinsics {
-    /// Pixel (u, v) of a camera-frame point (no distortion applied), None behind the camera.
+    /// Pixel (u, v) of a camera-frame point, distorted when distortion is present; None behind
+    /// the camera or where the distortion model folds over (a radial factor ≤ 0: far outside
+    /// the image, the polynomials no longer describe the lens).
     pub fn project(&self, p: [f64; 3]) -> Option<[f64; 2]> {
         if p[2] <= 0.0 {
             return None;
         }
         let (mut x, mut y) = (p[0] / p[2], p[1] / p[2]);
-        if let Some(d) = self.distortion {
-            (x, y) = distort(d, x, y);
+        if let Some(d) = &self.distortion {
+            if !d.is_projectable(x * x + y * y) {
+                return None;
+            }
+            (x, y) = d.distort(x, y);
         }
         Some([self.fx * x + self.cx, self.fy * y + self.cy])
     }
@@ -88,34 +94,191 @@ impl Intrinsics {
     /// Camera-frame point at depth z for pixel (u, v), undistorting when distortion is present.
     pub fn unproject(&self, u: f64, v: f64, z: f64) -> [f64; 3] {
         let (mut x, mut y) = ((u - self.cx) / self.fx, (v - self.cy) / self.fy);
-        if let Some(d) = self.distortion {
-            (x, y) = undistort(d, x, y);
+        if let Some(d) = &self.distortion {
+            (x, y) = d.undistort(x, y);
         }
         [x * z, y * z, z]
     }
 }
 
-/// OpenCV's Brown model on normalised coordinates.
-pub fn distort(d: [f64; 5], x: f64, y: f64) -> (f64, f64) {
-    let [k1, k2, p1, p2, k3] = d;
-    let r2 = x * x + y * y;
-    let radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
-    (x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x), y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y)
+/// OpenCV's lens distortion on normalised coordinates (x = X/Z, y = Y/Z), as `cv::projectPoints`
+/// applies it: Brown–Conrady `[k1, k2, p1, p2, k3]`, or the rational model
+/// `[k1, k2, p1, p2, k3, k4, k5, k6]` whose radial factor is
+/// (1 + k1 r² + k2 r⁴ + k3 r⁶) / (1 + k4 r² + k5 r⁴ + k6 r⁶). camera.json holds the 5 or 8
+/// numbers in this order and is written back with as many as it held.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Distortion {
+    BrownConrady([f64; 5]),
+    Rational([f64; 8]),
 }
 
-/// Inverse of [`distort`] by fixed-point iteration (as cv::undistortPoints, 20 iterations).
-pub fn undistort(d: [f64; 5], xd: f64, yd: f64) -> (f64, f64) {
-    let [k1, k2, p1, p2, k3] = d;
-    let (mut x, mut y) = (xd, yd);
-    for _ in 0..20 {
-        let r2 = x * x + y * y;
-        let icdist = 1.0 / (1.0 + r2 * (k1 + r2 * (k2 + r2 * k3)));
-        let dx = 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x);
-        let dy = p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y;
-        x = (xd - dx) * icdist;
-        y = (yd - dy) * icdist;
+/// The lengths camera.json's `distortion` may have, for messages.
+pub const DISTORTION_LENGTHS: &str = "5 (k1 k2 p1 p2 k3) or 8 (k1 k2 p1 p2 k3 k4 k5 k6)";
+
+impl From<[f64; 5]> for Distortion {
+    fn from(c: [f64; 5]) -> Distortion {
+        Distortion::BrownConrady(c)
     }
-    (x, y)
+}
+
+impl From<[f64; 8]> for Distortion {
+    fn from(c: [f64; 8]) -> Distortion {
+        Distortion::Rational(c)
+    }
+}
+
+impl Distortion {
+    /// 5 or 8 coefficients in OpenCV's order; None for any other count.
+    pub fn from_slice(c: &[f64]) -> Option<Distortion> {
+        match c.len() {
+            5 => c.try_into().ok().map(Distortion::BrownConrady),
+            8 => c.try_into().ok().map(Distortion::Rational),
+            _ => None,
+        }
+    }
+
+    /// The coefficients as given (5 or 8).
+    pub fn coefficients(&self) -> &[f64] {
+        match self {
+            Distortion::BrownConrady(c) => c,
+            Distortion::Rational(c) => c,
+        }
+    }
+
+    /// All eight, [k1, k2, p1, p2, k3, k4, k5, k6] (k4 = k5 = k6 = 0 for Brown–Conrady).
+    pub fn rational(&self) -> [f64; 8] {
+        let mut all = [0.0; 8];
+        all[..self.coefficients().len()].copy_from_slice(self.coefficients());
+        all
+    }
+
+    pub fn is_zero(&self) -> bool {
+        self.coefficients().iter().all(|&v| v == 0.0)
+    }
+
+    /// The radial factor's numerator 1 + k1 r² + k2 r⁴ + k3 r⁶ and denominator
+    /// 1 + k4 r² + k5 r⁴ + k6 r⁶ at r² = `r2`.
+    pub fn radial_terms(&self, r2: f64) -> (f64, f64) {
+        let [k1, k2, _, _, k3, k4, k5, k6] = self.rational();
+        (1.0 + r2 * (k1 + r2 * (k2 + r2 * k3)), 1.0 + r2 * (k4 + r2 * (k5 + r2 * k6)))
+    }
+
+    /// Whether a point at r² = `r2` projects: numerator and denominator both positive (where
+    /// either is not, the model folds the ray back through the centre or sends it to infinity).
+    pub fn is_projectable(&self, r2: f64) -> bool {
+        let (num, den) = self.radial_terms(r2);
+        num > 0.0 && den > 0.0
+    }
+
+    /// `cv::projectPoints`' distortion of an undistorted normalised point.
+    pub fn distort(&self, x: f64, y: f64) -> (f64, f64) {
+        let r2 = x * x + y * y;
+        let (num, den) = self.radial_terms(r2);
+        let radial = num / den;
+        let (dx, dy) = self.tangential(x, y);
+        (x * radial + dx, y * radial + dy)
+    }
+
+    fn tangential(&self, x: f64, y: f64) -> (f64, f64) {
+        let [_, _, p1, p2, ..] = self.rational();
+        let r2 = x * x + y * y;
+        (2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x), p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y)
+    }
+
+    /// ∂(xd, yd)/∂(x, y) of [`Distortion::distort`], row-major.
+    fn jacobian(&self, x: f64, y: f64) -> [f64; 4] {
+        let [k1, k2, p1, p2, k3, k4, k5, k6] = self.rational();
+        let s = x * x + y * y;
+        let (num, den) = self.radial_terms(s);
+        let (dnum, dden) = (k1 + s * (2.0 * k2 + 3.0 * k3 * s), k4 + s * (2.0 * k5 + 3.0 * k6 * s));
+        let radial = num / den;
+        let dr = (dnum * den - num * dden) / (den * den);
+        let cross = 2.0 * x * y * dr + 2.0 * p1 * x + 2.0 * p2 * y;
+        [
+            radial + 2.0 * x * x * dr + 2.0 * p1 * y + 6.0 * p2 * x,
+            cross,
+            cross,
+            radial + 2.0 * y * y * dr + 6.0 * p1 * y + 2.0 * p2 * x,
+        ]
+    }
+
+    /// Inverse of [`Distortion::distort`]: `cv::undistortPoints`' fixed-point iteration
+    /// x ← (x_d − tangential(x))·icdist(x), icdist = (1 + k4 r² + k5 r⁴ + k6 r⁶)/(1 + k1 r² + k2 r⁴ + k3 r⁶),
+    /// stopping early where icdist turns non-positive as OpenCV does (the result stays finite);
+    /// then Newton steps on
+    /// distort(x) = x_d (halved while they do not reduce the residual) take it to the exact
+    /// inverse where the fixed point converges slowly (strong wide-angle models).
+    pub fn undistort(&self, xd: f64, yd: f64) -> (f64, f64) {
+        let (mut x, mut y) = (xd, yd);
+        for _ in 0..20 {
+            let (num, den) = self.radial_terms(x * x + y * y);
+            let icdist = den / num;
+            if !(icdist > 0.0 && icdist.is_finite()) {
+                break;
+            }
+            let (dx, dy) = self.tangential(x, y);
+            let (nx, ny) = ((xd - dx) * icdist, (yd - dy) * icdist);
+            if !(nx.is_finite() && ny.is_finite()) {
+                break;
+            }
+            let step = (nx - x).abs().max((ny - y).abs());
+            (x, y) = (nx, ny);
+            if step < 1e-15 {
+                break;
+            }
+        }
+        let residual = |x: f64, y: f64| {
+            let (u, v) = self.distort(x, y);
+            let e = (u - xd).abs().max((v - yd).abs());
+            if e.is_finite() {
+                e
+            } else {
+                f64::INFINITY
+            }
+        };
+        let mut err = residual(x, y);
+        for _ in 0..30 {
+            if err < 1e-15 {
+                break;
+            }
+            let (u, v) = self.distort(x, y);
+            let (ex, ey) = (u - xd, v - yd);
+            let [a, b, c, d] = self.jacobian(x, y);
+            let det = a * d - b * c;
+            if !(det.is_finite() && det != 0.0) {
+                break;
+            }
+            let (sx, sy) = ((d * ex - b * ey) / det, (a * ey - c * ex) / det);
+            let mut scale = 1.0;
+            let mut improved = false;
+            for _ in 0..8 {
+                let (nx, ny) = (x - scale * sx, y - scale * sy);
+                let e = residual(nx, ny);
+                if e < err {
+                    (x, y, err, improved) = (nx, ny, e, true);
+                    break;
+                }
+                scale *= 0.5;
+            }
+            if !improved {
+                break;
+            }
+        }
+        (x, y)
+    }
+}
+
+impl Serialize for Distortion {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        self.coefficients().serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for Distortion {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Distortion, D::Error> {
+        let c = Vec::<f64>::deserialize(d)?;
+        Distortion::from_slice(&c).ok_or_else(|| serde::de::Error::invalid_length(c.len(), &DISTORTION_LENGTHS))
+    }
 }
 
 impl Extrinsics {
@@ -198,6 +361,16 @@ impl Rig {
         check::known_keys(&v["color"], "color", &PINHOLE)?;
         check::known_keys(&v["depth"], "depth", &depth_keys)?;
         check::known_keys(&v["depth_to_color"], "depth_to_color", &["rotation", "translation_mm"])?;
+        for name in ["color", "depth"] {
+            if let Some(d) = v[name].get("distortion").and_then(|d| d.as_array()) {
+                if Distortion::from_slice(&vec![0.0; d.len()]).is_none() {
+                    return Err(Error::input(format!(
+                        "`{name}.distortion` holds {} numbers: it must hold {DISTORTION_LENGTHS}",
+                        d.len()
+                    )));
+                }
+            }
+        }
         if v["registered"] == serde_json::Value::Bool(true) {
             fill_registered(&mut v);
         }
@@ -239,9 +412,10 @@ impl Rig {
             for (key, v) in [("cx", c.cx), ("cy", c.cy)] {
                 check::finite_in(&format!("`{name}.{key}`"), v, &limits::CENTRE_PX)?;
             }
-            for v in c.distortion.iter().flatten() {
+            for v in c.distortion.iter().flat_map(|d| d.coefficients()) {
                 check::finite_in(&format!("`{name}.distortion` value"), *v, &limits::DISTORTION)?;
             }
+            check_invertible(name, c)?;
         }
         check::finite_in("`depth.depth_unit_mm`", self.depth.depth_unit_mm, &limits::DEPTH_UNIT_MM)?;
         for v in self.depth_to_color.translation_mm {
@@ -291,6 +465,87 @@ impl Rig {
         }
         r
     }
+}
+
+/// Border pixels (the image's outer edge, 16 steps a side) at which [`check_invertible`] tries
+/// the distortion model.
+const BORDER_STEPS: u32 = 16;
+
+/// Largest |distort(undistort(p)) − p|, in pixels, accepted at the image border.
+const INVERSE_TOLERANCE_PX: f64 = 1e-3;
+
+/// The smallest value of 1 + a·s + b·s² + c·s³ over s ∈ [0, s_max] and where it is reached
+/// (the ends and the cubic's critical points inside).
+fn cubic_min(a: f64, b: f64, c: f64, s_max: f64) -> (f64, f64) {
+    let f = |s: f64| 1.0 + s * (a + s * (b + s * c));
+    let mut at = vec![0.0, s_max];
+    // f'(s) = a + 2b·s + 3c·s².
+    if c != 0.0 {
+        let disc = 4.0 * b * b - 12.0 * a * c;
+        if disc >= 0.0 {
+            at.extend([(-2.0 * b + disc.sqrt()) / (6.0 * c), (-2.0 * b - disc.sqrt()) / (6.0 * c)]);
+        }
+    } else if b != 0.0 {
+        at.push(-a / (2.0 * b));
+    }
+    at.into_iter().filter(|s| (0.0..=s_max).contains(s)).map(|s| (f(s), s)).fold((f64::INFINITY, 0.0), |m, v| {
+        if v.0 < m.0 {
+            v
+        } else {
+            m
+        }
+    })
+}
+
+/// The camera's distortion is usable over its image: at every border pixel it can be undistorted
+/// (distort ∘ undistort returns the pixel within [`INVERSE_TOLERANCE_PX`]), and the radial factor's
+/// denominator 1 + k4 r² + k5 r⁴ + k6 r⁶ and numerator 1 + k1 r² + k2 r⁴ + k3 r⁶ stay positive
+/// for every r up to the largest border radius, distorted or undistorted (a zero there is a
+/// pole or a fold of the model inside the image: an error here rather than NaN rays later).
+fn check_invertible(name: &str, c: &Intrinsics) -> Result<()> {
+    let Some(d) = &c.distortion else { return Ok(()) };
+    let (w, h) = (c.width as f64, c.height as f64);
+    let edge = |t: f64| -> [[f64; 2]; 4] {
+        [[t * w - 0.5, -0.5], [t * w - 0.5, h - 0.5], [-0.5, t * h - 0.5], [w - 0.5, t * h - 0.5]]
+    };
+    let border = (0..=BORDER_STEPS).flat_map(|i| edge(i as f64 / BORDER_STEPS as f64));
+    let mut s_max = 0.0f64;
+    let mut worst: Option<([f64; 2], f64)> = None;
+    for [u, v] in border {
+        let (xd, yd) = ((u - c.cx) / c.fx, (v - c.cy) / c.fy);
+        let (x, y) = d.undistort(xd, yd);
+        let (xr, yr) = d.distort(x, y);
+        let err = ((xr - xd) * c.fx).abs().max(((yr - yd) * c.fy).abs());
+        let err = if err.is_finite() { err } else { f64::INFINITY };
+        if worst.is_none_or(|(_, e)| err > e) {
+            worst = Some(([u, v], err));
+        }
+        s_max = s_max.max(xd * xd + yd * yd);
+        if (x * x + y * y).is_finite() {
+            s_max = s_max.max(x * x + y * y);
+        }
+    }
+    let [k1, k2, _, _, k3, k4, k5, k6] = d.rational();
+    for (what, [a, b, cc]) in
+        [("denominator 1 + k4 r² + k5 r⁴ + k6 r⁶", [k4, k5, k6]), ("numerator 1 + k1 r² + k2 r⁴ + k3 r⁶", [k1, k2, k3])]
+    {
+        let (min, s) = cubic_min(a, b, cc, s_max);
+        if min <= 0.0 {
+            return Err(Error::input(format!(
+                "`{name}.distortion`: the radial {what} reaches {min:.3e} at r = {:.3} inside the image (border radius up to {:.3}): \
+                 the model cannot be inverted there",
+                s.sqrt(),
+                s_max.sqrt()
+            )));
+        }
+    }
+    if let Some(([u, v], err)) = worst.filter(|(_, e)| *e > INVERSE_TOLERANCE_PX) {
+        return Err(Error::input(format!(
+            "`{name}.distortion` cannot be inverted at pixel ({u}, {v}) of the {}x{} image: undistorting and distorting again misses by {err:.2e} px",
+            c.width, c.height
+        )));
+    }
+    Ok(())
 }
 
 /// A registered camera.json's missing depth pinhole keys (the colour's) and `depth_to_color`

@@ -4,7 +4,7 @@
 //! extrinsics as JSON. Every file is size-checked before it is read, every field it needs is
 //! named when missing or of the wrong type (with the file), every number must be finite, and the
 //! result passes [`Rig::validate`].
-use super::camera::{DepthIntrinsics, Extrinsics, Intrinsics, Rig};
+use super::camera::{DepthIntrinsics, Distortion, Extrinsics, Intrinsics, Rig};
 use super::robot::BaseFromCamera;
 use crate::error::{Error, Result};
 use serde_json::Value;
@@ -13,9 +13,11 @@ use std::path::Path;
 /// Largest calibration file read (real ones are a few KiB; a k4a calibration about 10 KiB).
 pub const MAX_FILE_BYTES: u64 = 1 << 20;
 
-/// Distortion coefficients that are all zero mean no distortion.
-fn distortion_of(d: [f64; 5]) -> Option<[f64; 5]> {
-    d.iter().any(|&v| v != 0.0).then_some(d)
+/// Distortion coefficients (5 or 8, OpenCV's order) as camera.json holds them; all zero means
+/// no distortion.
+fn distortion_of(d: impl Into<Distortion>) -> Option<Distortion> {
+    let d = d.into();
+    (!d.is_zero()).then_some(d)
 }
 
 /// The file's bytes, refused unread when larger than [`MAX_FILE_BYTES`].
@@ -155,7 +157,7 @@ fn rig_of(color: Intrinsics, depth: Option<(Intrinsics, Extrinsics)>, depth_unit
 /// One camera of a ROS `sensor_msgs/CameraInfo` YAML (the camera_calibration /
 /// camera_info_manager file): `image_width`, `image_height`, `camera_matrix.data` (row-major K),
 /// `distortion_model` (`plumb_bob` = k1 k2 p1 p2 k3; `rational_polynomial` = k1 k2 p1 p2 k3 k4
-/// k5 k6 with k4 = k5 = k6 = 0; `none`), `distortion_coefficients.data`. `rectification_matrix`
+/// k5 k6, kept as 8 coefficients; `none`), `distortion_coefficients.data`. `rectification_matrix`
 /// and `projection_matrix` are not read (the raw image's K and D are the camera).
 pub fn ros_camera_info(path: &Path) -> Result<Intrinsics> {
     let doc = Doc { path };
@@ -194,20 +196,13 @@ pub fn ros_camera_info(path: &Path) -> Result<Intrinsics> {
         }
         "rational_polynomial" => {
             need(8)?;
-            if d[5..].iter().any(|&x| x != 0.0) {
-                return Err(doc.err(format!(
-                    "field `distortion_coefficients.data`: rational_polynomial with k4 k5 k6 = {:?} is not supported \
-                     (camera.json holds k1 k2 p1 p2 k3; k4 = k5 = k6 = 0 is accepted)",
-                    &d[5..]
-                )));
-            }
-            distortion_of([d[0], d[1], d[2], d[3], d[4]])
+            distortion_of([d[0], d[1], d[2], d[3], d[4], d[5], d[6], d[7]])
         }
         "none" | "" if d.iter().all(|&x| x == 0.0) => None,
         other => {
             return Err(doc.err(format!(
-                "field `distortion_model`: `{other}` is not supported (accepted: plumb_bob, rational_polynomial with \
-                 k4 = k5 = k6 = 0, none with no coefficients)"
+                "field `distortion_model`: `{other}` is not supported (accepted: plumb_bob, rational_polynomial, none \
+                 with no coefficients)"
             )))
         }
     };
@@ -328,7 +323,7 @@ impl K4aColorResolution {
 /// and its pose `p_camera = R·p_world + t` (mm).
 struct K4aCamera {
     norm: [f64; 4],
-    distortion: Option<[f64; 5]>,
+    distortion: Option<Distortion>,
     sensor: [u32; 2],
     rotation: [f64; 9],
     translation_mm: [f64; 3],
@@ -354,13 +349,8 @@ fn k4a_camera(doc: &Doc, cameras: &[Value], location: &str) -> Result<K4aCamera>
     if p.len() < 14 {
         return Err(doc.err(format!("field `{pat}` must hold at least 14 numbers, got {}", p.len())));
     }
-    // [cx, cy, fx, fy, k1, k2, k3, k4, k5, k6, codx, cody, p2, p1, (metric_radius)]
-    if p[7..10].iter().any(|&x| x != 0.0) {
-        return Err(doc.err(format!(
-            "field `{pat}`: k4 k5 k6 = {:?} are not supported (camera.json holds k1 k2 p1 p2 k3; k4 = k5 = k6 = 0 is accepted)",
-            &p[7..10]
-        )));
-    }
+    // [cx, cy, fx, fy, k1, k2, k3, k4, k5, k6, codx, cody, p2, p1, (metric_radius)]: OpenCV's
+    // rational model, 5 coefficients when k4 = k5 = k6 = 0.
     if p[10] != 0.0 || p[11] != 0.0 {
         return Err(doc.err(format!(
             "field `{pat}`: a centre of distortion (codx, cody) = ({}, {}) is not supported",
@@ -376,7 +366,11 @@ fn k4a_camera(doc: &Doc, cameras: &[Value], location: &str) -> Result<K4aCamera>
     let t = doc.field_nums(rt, "Translation", &at("Rt.Translation"), Some(3))?;
     Ok(K4aCamera {
         norm: [p[0], p[1], p[2], p[3]],
-        distortion: distortion_of([p[4], p[5], p[13], p[12], p[6]]),
+        distortion: if p[7..10].iter().all(|&x| x == 0.0) {
+            distortion_of([p[4], p[5], p[13], p[12], p[6]])
+        } else {
+            distortion_of([p[4], p[5], p[13], p[12], p[6], p[7], p[8], p[9]])
+        },
         sensor,
         rotation: r.try_into().unwrap_or([0.0; 9]),
         translation_mm: [t[0] * 1000.0, t[1] * 1000.0, t[2] * 1000.0],
@@ -450,7 +444,7 @@ pub fn from_k4a(path: &Path, depth_mode: K4aDepthMode, color_res: K4aColorResolu
 
 /// librealsense's distortion model names (`rs2_distortion_to_string`, the enum's names, or
 /// pyrealsense2's `distortion.brown_conrady`), as OpenCV distortion where it maps.
-fn realsense_distortion(doc: &Doc, model: &str, coeffs: &[f64], at: &str) -> Result<Option<[f64; 5]>> {
+fn realsense_distortion(doc: &Doc, model: &str, coeffs: &[f64], at: &str) -> Result<Option<Distortion>> {
     let m = model.to_ascii_lowercase().replace(['_', '-'], " ");
     let m = m.trim_start_matches("rs2 distortion ").trim_start_matches("distortion.").trim();
     let c = [coeffs[0], coeffs[1], coeffs[2], coeffs[3], coeffs[4]];

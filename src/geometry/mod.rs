@@ -28,7 +28,7 @@ pub mod surface_line;
 pub mod tapping_line;
 pub mod trunk_cloud;
 
-pub use camera::{DepthIntrinsics, Extrinsics, Intrinsics, Rig};
+pub use camera::{DepthIntrinsics, Distortion, Extrinsics, Intrinsics, Rig};
 pub use depth::DepthImage;
 pub use frame::{solve_frame, FrameResult, FrameSolver, GpuStages, LineSource, PoseOptions, RadiusBackend, Shift};
 pub use pose::Pose;

@@ -104,7 +104,8 @@ pub(crate) fn params(rig: &Rig) -> Params {
     let d = &rig.depth.pinhole;
     let r = &rig.depth_to_color.rotation;
     let t = &rig.depth_to_color.translation_mm;
-    let dist = c.distortion.unwrap_or([0.0; 5]);
+    // [k1, k2, p1, p2, k3, k4, k5, k6], zeros for Brown–Conrady's k4..k6 and no distortion.
+    let dist = c.distortion.map(|d| d.rational()).unwrap_or([0.0; 8]);
     Params {
         depth_w: d.width,
         depth_h: d.height,
@@ -123,6 +124,7 @@ pub(crate) fn params(rig: &Rig) -> Params {
         depth_fx: d.fx as f32,
         depth_fy: d.fy as f32,
         registered: rig.is_registered() as u32,
+        rational: [dist[5] as f32, dist[6] as f32, dist[7] as f32, 0.0],
         r0: [r[0] as f32, r[1] as f32, r[2] as f32, t[0] as f32],
         r1: [r[3] as f32, r[4] as f32, r[5] as f32, t[1] as f32],
         r2: [r[6] as f32, r[7] as f32, r[8] as f32, t[2] as f32],
