@@ -3,7 +3,7 @@
 use super::outputs;
 use super::values::f64_in;
 use crate::geometry::camera::limits::DEPTH_UNIT_MM;
-use crate::geometry::camera_import::{self, DepthSource, K4aColorResolution, K4aDepthMode};
+use crate::geometry::camera_import::{self, Format, ImportRequest, K4aColorResolution, K4aDepthMode};
 use crate::{Error, Result};
 use std::path::PathBuf;
 
@@ -18,19 +18,6 @@ pub enum CameraCommand {
     /// Write camera.json from a ROS CameraInfo YAML, Open3D intrinsics, an Azure Kinect / Orbbec
     /// Femto calibration or RealSense intrinsics (docs/cameras.md).
     Import(ImportArgs),
-}
-
-/// The calibration formats `camera import` reads.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum Format {
-    /// ROS sensor_msgs/CameraInfo YAML, one file per camera (--color, --depth, --depth-to-color).
-    Ros,
-    /// Open3D PinholeCameraIntrinsic JSON, one file per camera (--color, --depth, --depth-to-color).
-    Open3d,
-    /// Azure Kinect / Orbbec Femto calibration JSON (--calibration, --depth-mode, --color-resolution).
-    K4a,
-    /// librealsense intrinsics and extrinsics as JSON (--calibration).
-    Realsense,
 }
 
 #[derive(clap::Args, Debug)]
@@ -77,67 +64,31 @@ pub struct ImportArgs {
     pub overwrite: bool,
 }
 
-fn need(v: &Option<PathBuf>, flag: &str, from: &str) -> Result<PathBuf> {
-    v.clone().ok_or_else(|| Error::input(format!("--from {from} needs {flag}")))
-}
-
-fn refuse(v: &Option<PathBuf>, flag: &str, from: &str) -> Result<()> {
-    match v {
-        Some(_) => Err(Error::input(format!("--from {from} does not take {flag}"))),
-        None => Ok(()),
-    }
-}
-
 pub fn run(args: Args) -> Result<()> {
     match args.command {
         CameraCommand::Import(a) => import(a),
     }
 }
 
+/// `--from` and the other options by their command-line names.
+fn flag(key: &str) -> String {
+    format!("--{}", key.replace('_', "-"))
+}
+
 fn import(a: ImportArgs) -> Result<()> {
-    let name = match a.from {
-        Format::Ros => "ros",
-        Format::Open3d => "open3d",
-        Format::K4a => "k4a",
-        Format::Realsense => "realsense",
+    let request = ImportRequest {
+        from: a.from,
+        color: a.color.as_deref(),
+        depth: a.depth.as_deref(),
+        depth_to_color: a.depth_to_color.as_deref(),
+        calibration: a.calibration.as_deref(),
+        registered: a.registered,
+        depth_unit_mm: a.depth_unit_mm,
+        depth_mode: a.depth_mode,
+        color_resolution: a.color_resolution,
     };
-    let mut inputs = Vec::new();
-    let rig = match a.from {
-        Format::Ros | Format::Open3d => {
-            refuse(&a.calibration, "--calibration", name)?;
-            let color = need(&a.color, "--color", name)?;
-            inputs.push(color.clone());
-            let (depth, t) = if a.registered {
-                (None, None)
-            } else {
-                let d = need(&a.depth, "--depth (or --registered)", name)?;
-                let t = need(&a.depth_to_color, "--depth-to-color", name)?;
-                inputs.extend([d.clone(), t.clone()]);
-                (Some(d), Some(t))
-            };
-            let src = match (&depth, &t) {
-                (Some(depth), Some(depth_to_color)) => DepthSource::Camera { depth, depth_to_color },
-                _ => DepthSource::Registered,
-            };
-            if a.from == Format::Ros {
-                camera_import::from_ros(&color, src, a.depth_unit_mm)?
-            } else {
-                camera_import::from_open3d(&color, src, a.depth_unit_mm)?
-            }
-        }
-        Format::K4a | Format::Realsense => {
-            for (v, flag) in [(&a.color, "--color"), (&a.depth, "--depth"), (&a.depth_to_color, "--depth-to-color")] {
-                refuse(v, flag, name)?;
-            }
-            let cal = need(&a.calibration, "--calibration", name)?;
-            inputs.push(cal.clone());
-            if a.from == Format::K4a {
-                camera_import::from_k4a(&cal, a.depth_mode, a.color_resolution, a.registered)?
-            } else {
-                camera_import::from_realsense(&cal, a.registered)?
-            }
-        }
-    };
+    let rig = camera_import::import(&request, flag)?;
+    let inputs: Vec<PathBuf> = request.inputs().into_iter().map(PathBuf::from).collect();
     outputs::refuse_overwriting_inputs(&inputs, std::slice::from_ref(&a.out))?;
     if a.out.exists() && !a.overwrite {
         return Err(Error::io(&a.out, "exists: give --overwrite to replace it, or another --out"));

@@ -380,8 +380,12 @@ impl Rig {
     }
 
     pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
-        let text = serde_json::to_string_pretty(self).map_err(|e| Error::input(e.to_string()))?;
-        crate::files::write_file(path, text.as_bytes())
+        crate::files::write_file(path, self.to_json()?.as_bytes())
+    }
+
+    /// The camera.json text of the rig (what [`Rig::save`] writes).
+    pub fn to_json(&self) -> Result<String> {
+        serde_json::to_string_pretty(self).map_err(|e| Error::input(e.to_string()))
     }
 
     /// Every number finite and in range (see [`limits`]), the rotation a rotation; a registered

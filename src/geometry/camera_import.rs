@@ -8,7 +8,7 @@ use super::camera::{DepthIntrinsics, Distortion, Extrinsics, Intrinsics, Rig};
 use super::robot::BaseFromCamera;
 use crate::error::{Error, Result};
 use serde_json::Value;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Largest calibration file read (real ones are a few KiB; a k4a calibration about 10 KiB).
 pub const MAX_FILE_BYTES: u64 = 1 << 20;
@@ -507,4 +507,136 @@ pub fn from_realsense(path: &Path, registered: bool) -> Result<Rig> {
     let rotation = [0, 1, 2, 3, 4, 5, 6, 7, 8].map(|n| rot[3 * (n % 3) + n / 3]);
     let ex = Extrinsics { rotation, translation_mm: [t[0] * 1000.0, t[1] * 1000.0, t[2] * 1000.0] };
     checked(rig_of(c, Some((d, ex)), depth_unit_mm), &[path])
+}
+
+/// The calibration formats [`import`] reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Format {
+    /// ROS sensor_msgs/CameraInfo YAML, one file per camera (--color, --depth, --depth-to-color).
+    Ros,
+    /// Open3D PinholeCameraIntrinsic JSON, one file per camera (--color, --depth, --depth-to-color).
+    Open3d,
+    /// Azure Kinect / Orbbec Femto calibration JSON (--calibration, --depth-mode, --color-resolution).
+    K4a,
+    /// librealsense intrinsics and extrinsics as JSON (--calibration).
+    Realsense,
+}
+
+/// A value of a `clap::ValueEnum` by its command-line name (for callers without clap: Python).
+fn by_name<T: clap::ValueEnum>(what: &str, name: &str) -> Result<T> {
+    T::from_str(name, false).map_err(|_| {
+        let names: Vec<String> = T::value_variants()
+            .iter()
+            .filter_map(|v| v.to_possible_value())
+            .map(|p| p.get_name().to_string())
+            .collect();
+        Error::input(format!("{what} `{name}` is not one of {}", names.join(", ")))
+    })
+}
+
+impl Format {
+    /// The format by its `--from` name (ros, open3d, k4a, realsense).
+    pub fn from_name(name: &str) -> Result<Format> {
+        by_name("source", name)
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::Ros => "ros",
+            Format::Open3d => "open3d",
+            Format::K4a => "k4a",
+            Format::Realsense => "realsense",
+        }
+    }
+}
+
+impl K4aDepthMode {
+    /// The mode by its `--depth-mode` name (nfov-unbinned, ...).
+    pub fn from_name(name: &str) -> Result<K4aDepthMode> {
+        by_name("depth mode", name)
+    }
+}
+
+impl K4aColorResolution {
+    /// The resolution by its `--color-resolution` name (720p, 1080p, ...).
+    pub fn from_name(name: &str) -> Result<K4aColorResolution> {
+        by_name("colour resolution", name)
+    }
+}
+
+/// What `camera import` is given (the CLI's options, the Python `camera_import`'s keywords).
+#[derive(Clone, Debug)]
+pub struct ImportRequest<'a> {
+    pub from: Format,
+    /// ros, open3d: the colour camera's file.
+    pub color: Option<&'a Path>,
+    /// ros, open3d: the depth camera's file (not with `registered`).
+    pub depth: Option<&'a Path>,
+    /// ros, open3d: the depth → colour transform file (not with `registered`).
+    pub depth_to_color: Option<&'a Path>,
+    /// k4a, realsense: the calibration file.
+    pub calibration: Option<&'a Path>,
+    pub registered: bool,
+    /// ros, open3d: depth PNG value × this = mm.
+    pub depth_unit_mm: f64,
+    pub depth_mode: K4aDepthMode,
+    pub color_resolution: K4aColorResolution,
+}
+
+impl ImportRequest<'_> {
+    /// The files the request reads, in the order given.
+    pub fn inputs(&self) -> Vec<&Path> {
+        [self.color, self.depth, self.depth_to_color, self.calibration].into_iter().flatten().collect()
+    }
+}
+
+/// The rig of an import request: each format's files checked to be the ones it takes; `flag`
+/// names an option in the messages (`--depth-to-color` on the command line, `depth_to_color`
+/// in Python).
+pub fn import(r: &ImportRequest, flag: fn(&str) -> String) -> Result<Rig> {
+    let from = format!("{} {}", flag("from"), r.from.name());
+    let need = |v: Option<&Path>, key: &str, extra: &str| -> Result<PathBuf> {
+        v.map(Path::to_path_buf).ok_or_else(|| Error::input(format!("{from} needs {}{extra}", flag(key))))
+    };
+    let refuse = |v: Option<&Path>, key: &str, why: &str| -> Result<()> {
+        match v {
+            Some(_) => Err(Error::input(format!("{from} does not take {}{why}", flag(key)))),
+            None => Ok(()),
+        }
+    };
+    match r.from {
+        Format::Ros | Format::Open3d => {
+            refuse(r.calibration, "calibration", "")?;
+            let color = need(r.color, "color", "")?;
+            let files = if r.registered {
+                let why = format!(" with {}", flag("registered"));
+                refuse(r.depth, "depth", &why)?;
+                refuse(r.depth_to_color, "depth_to_color", &why)?;
+                None
+            } else {
+                let depth = need(r.depth, "depth", &format!(" (or {})", flag("registered")))?;
+                Some((depth, need(r.depth_to_color, "depth_to_color", "")?))
+            };
+            let src = match &files {
+                None => DepthSource::Registered,
+                Some((depth, depth_to_color)) => DepthSource::Camera { depth, depth_to_color },
+            };
+            if r.from == Format::Ros {
+                from_ros(&color, src, r.depth_unit_mm)
+            } else {
+                from_open3d(&color, src, r.depth_unit_mm)
+            }
+        }
+        Format::K4a | Format::Realsense => {
+            for (v, key) in [(r.color, "color"), (r.depth, "depth"), (r.depth_to_color, "depth_to_color")] {
+                refuse(v, key, "")?;
+            }
+            let cal = need(r.calibration, "calibration", "")?;
+            if r.from == Format::K4a {
+                from_k4a(&cal, r.depth_mode, r.color_resolution, r.registered)
+            } else {
+                from_realsense(&cal, r.registered)
+            }
+        }
+    }
 }

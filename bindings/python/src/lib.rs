@@ -17,6 +17,7 @@ use std::path::PathBuf;
 use std::sync::Mutex;
 use std::time::Instant;
 use tapvision::detect::{DetectOptions, Detection, Detector as EngineDetector, PostOptions};
+use tapvision::geometry::camera_import::{self, Format, ImportRequest, K4aColorResolution, K4aDepthMode};
 use tapvision::geometry::robot::{quaternion_xyzw, tool_rotation};
 use tapvision::geometry::{solve_frame, DepthImage, FrameResult, PoseOptions, Rig};
 use tapvision::gpu::Gpu;
@@ -333,6 +334,50 @@ fn rig_from(camera: &Bound<'_, PyAny>) -> PyResult<Rig> {
     Rig::load(&path).map_err(py_err)
 }
 
+/// Keyword names in `camera_import`'s messages (the library names options by their role).
+fn keyword(key: &str) -> String {
+    match key {
+        "from" => "source".into(),
+        "registered" => "registered=True".into(),
+        k => k.into(),
+    }
+}
+
+/// camera.json as a dict from the calibration files RGB-D drivers write (docs/cameras.md):
+/// `tapvision camera import` with its options as keywords. The dict is what `Pipeline` takes.
+#[pyfunction(name = "camera_import")]
+#[pyo3(signature = (
+    source, *, color=None, depth=None, depth_to_color=None, calibration=None, registered=false,
+    depth_unit_mm=1.0, depth_mode="nfov-unbinned", color_resolution="1080p"
+))]
+#[allow(clippy::too_many_arguments)]
+fn py_camera_import<'py>(
+    py: Python<'py>,
+    source: &str,
+    color: Option<PathBuf>,
+    depth: Option<PathBuf>,
+    depth_to_color: Option<PathBuf>,
+    calibration: Option<PathBuf>,
+    registered: bool,
+    depth_unit_mm: f64,
+    depth_mode: &str,
+    color_resolution: &str,
+) -> PyResult<Bound<'py, PyAny>> {
+    let request = ImportRequest {
+        from: Format::from_name(source).map_err(py_err)?,
+        color: color.as_deref(),
+        depth: depth.as_deref(),
+        depth_to_color: depth_to_color.as_deref(),
+        calibration: calibration.as_deref(),
+        registered,
+        depth_unit_mm,
+        depth_mode: K4aDepthMode::from_name(depth_mode).map_err(py_err)?,
+        color_resolution: K4aColorResolution::from_name(color_resolution).map_err(py_err)?,
+    };
+    let text = py.detach(|| camera_import::import(&request, keyword)?.to_json()).map_err(py_err)?;
+    py.import("json")?.call_method1("loads", (text,))
+}
+
 /// Detection and the pose pipeline for one camera: `Pipeline(weights, camera).solve(color, depth)`.
 #[pyclass(name = "Pipeline", module = "tapvision", frozen)]
 struct PyPipeline {
@@ -438,6 +483,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyDetections>()?;
     m.add_class::<PyPipeline>()?;
     m.add_class::<PySolution>()?;
+    m.add_function(wrap_pyfunction!(py_camera_import, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

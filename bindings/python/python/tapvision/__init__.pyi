@@ -91,3 +91,20 @@ class Pipeline:
         self, color: npt.NDArray[np.uint8], depth: npt.NDArray[np.uint16], bgr: bool = False
     ) -> Solution:
         """Poses for one frame: colour H×W×3 uint8 at the camera's colour size, depth H×W uint16."""
+
+def camera_import(
+    source: str,
+    *,
+    color: Optional[Union[str, PathLike]] = None,
+    depth: Optional[Union[str, PathLike]] = None,
+    depth_to_color: Optional[Union[str, PathLike]] = None,
+    calibration: Optional[Union[str, PathLike]] = None,
+    registered: bool = False,
+    depth_unit_mm: float = 1.0,
+    depth_mode: str = "nfov-unbinned",
+    color_resolution: str = "1080p",
+) -> Dict[str, Any]:
+    """camera.json as a dict from driver calibration files, as `tapvision camera import`:
+    source "ros" or "open3d" (color, and depth with depth_to_color or registered=True), "k4a"
+    (calibration, depth_mode, color_resolution, registered) or "realsense" (calibration,
+    registered). Bad files raise ValueError with the CLI's one-line message."""
