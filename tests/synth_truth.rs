@@ -6,7 +6,7 @@ use tapvision::detect::labels::rasterize;
 use tapvision::geometry::Rig;
 use tapvision::synth::contour::LABEL_CONVENTION;
 use tapvision::synth::render::tof_sigma_mm;
-use tapvision::synth::{class_mask, frame_seed, render_frame, Frame, Lighting, SceneRanges};
+use tapvision::synth::{class_mask, frame_seed, render_frame, Frame, Lighting, SceneRanges, StyleSet};
 
 fn frames() -> Vec<Frame> {
     let rig = Rig::kinect_v2().with_color_size(480, 270);
@@ -21,6 +21,12 @@ fn frames() -> Vec<Frame> {
                 Some(age),
             ));
         }
+    }
+    // Every style family on: `geometry` changes the trunk's section and lean (up to 15°), the
+    // backdrop, cup and near trunks add surfaces; the truth must follow.
+    let styled = SceneRanges { styles: StyleSet::ALL, ..SceneRanges::default() };
+    for k in 0..4u64 {
+        out.push(render_frame(frame_seed(8, k), &rig, &styled, None, None));
     }
     out
 }

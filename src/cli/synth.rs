@@ -2,7 +2,7 @@
 use super::values::{fraction_or_ratio, int_in, min_max_in, wxh_in};
 use crate::synth::dataset::{remove_dataset, COLOR_SIDE, MAX_FRAMES};
 use crate::synth::scene::DISTANCE_MM;
-use crate::synth::{write_dataset, Lighting, SceneRanges, SynthOptions};
+use crate::synth::{write_dataset, Lighting, SceneRanges, StyleSet, SynthOptions};
 use crate::{Error, Result};
 use std::path::PathBuf;
 
@@ -43,9 +43,18 @@ pub struct Args {
     /// (truth and poses in the colour camera's frame).
     #[arg(long)]
     pub registered: bool,
+    /// Style families to randomise (docs/synth-eval.md, "Style families"): a comma list of
+    /// bark, panel, marks, background, light, camera, geometry; `all` (every family) or
+    /// `classic` (none: the look of sets written before the families, same seed, same bytes).
+    #[arg(long, default_value = "all", value_parser = styles_arg)]
+    pub styles: StyleSet,
     /// Worker threads (default: all cores). The output does not depend on it.
     #[arg(long, value_parser = int_in::<usize>(1..=1024))]
     pub threads: Option<usize>,
+}
+
+fn styles_arg(s: &str) -> std::result::Result<StyleSet, String> {
+    StyleSet::parse(s).map_err(|e| e.to_string())
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -66,7 +75,7 @@ pub fn run(args: Args) -> Result<()> {
         color_size: args.size,
         lighting,
         age: args.age,
-        ranges: SceneRanges { distance_mm: args.distance, ..SceneRanges::default() },
+        ranges: SceneRanges { distance_mm: args.distance, styles: args.styles, ..SceneRanges::default() },
         progress: true,
         registered: args.registered,
     };

@@ -11,7 +11,7 @@
 //! DIR/frames/<id>/depth.png          16-bit depth, mm, 0 = no data
 //! DIR/frames/<id>/camera.json        the rig (docs/design.md §5)
 //! DIR/frames/<id>/truth.json         exact truth (see truth.rs)
-//! DIR/manifest.json                  id, split and scene tags of every frame
+//! DIR/manifest.json                  style set; id, split, scene tags and style choices of every frame
 //! ```
 use super::contour::LABEL_CONVENTION;
 use super::{frame_seed, render_frame, render_frame_registered, Frame, Lighting, SceneRanges};
@@ -89,8 +89,22 @@ pub fn write_frame_files(frame: &Frame, dir: &Path) -> Result<()> {
     write_truth(frame, &dir.join("truth.json"))
 }
 
+/// truth.json with the frame's style choices (the `style` key; absent in classic frames, whose
+/// truth.json is as it was before the style families).
+#[derive(serde::Serialize)]
+struct TruthWithStyle<'a> {
+    #[serde(flatten)]
+    truth: &'a super::Truth,
+    style: &'a super::Style,
+}
+
 fn write_truth(frame: &Frame, path: &Path) -> Result<()> {
-    let text = serde_json::to_string(&frame.truth).map_err(|e| Error::input(e.to_string()))?;
+    let text = if frame.scene.style.is_classic() {
+        serde_json::to_string(&frame.truth)
+    } else {
+        serde_json::to_string(&TruthWithStyle { truth: &frame.truth, style: &frame.scene.style })
+    }
+    .map_err(|e| Error::input(e.to_string()))?;
     write_file(path, text.as_bytes())
 }
 
@@ -201,7 +215,7 @@ pub fn write_dataset(opts: &SynthOptions) -> Result<DatasetSummary> {
                 "bbox": [b[0], b[1], b[2] - b[0], b[3] - b[1]], "iscrowd": 0
             }));
         }
-        manifest.push(json!({"id": id, "split": split, "scene": frame.truth.scene}));
+        manifest.push(json!({"id": id, "split": split, "scene": frame.truth.scene, "style": frame.scene.style}));
         bar.inc(1);
     }
     bar.finish_and_clear();
@@ -214,7 +228,10 @@ pub fn write_dataset(opts: &SynthOptions) -> Result<DatasetSummary> {
         std::fs::create_dir_all(out.join("labels").join(split)).map_err(|e| Error::io(out, e))?;
     }
     write_file(out.join("data.yaml"), DATA_YAML.as_bytes())?;
-    let m = json!({"seed": opts.seed, "count": opts.count, "color_size": [cw, ch], "frames": manifest});
+    let m = json!({
+        "seed": opts.seed, "count": opts.count, "color_size": [cw, ch],
+        "styles": opts.ranges.styles.label(), "frames": manifest
+    });
     write_file(out.join("manifest.json"), serde_json::to_string_pretty(&m).unwrap_or_default().as_bytes())?;
     Ok(summary)
 }

@@ -11,11 +11,14 @@ pub mod contour;
 pub mod dataset;
 pub mod render;
 pub mod rng;
+pub mod develop;
 pub mod scene;
+pub mod style;
 pub mod truth;
 
 pub use dataset::{write_dataset, DatasetSummary, SynthOptions};
 pub use scene::{Lighting, Scene, SceneRanges};
+pub use style::{Family, Style, StyleSet};
 pub use truth::Truth;
 
 use crate::detect::labels::LabelPolygon;

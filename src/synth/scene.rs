@@ -9,6 +9,7 @@
 //! between the tapping line h_line(θ) and h_line(θ) + panel height; the tapping line rises from A
 //! (start area) to B (end area) at the tapping slope — a half-spiral.
 use super::rng::Rng;
+use super::style::{BackgroundKind, Family, LightKind, Style, StyleSet};
 use glam::{DMat3, DVec3};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -225,6 +226,54 @@ impl Bush {
     }
 }
 
+/// The latex cup below the start area: the lower half of an ellipsoid (open at the top) with
+/// horizontal radius `radius` and depth `depth`, its rim at `center.y`.
+#[derive(Clone, Debug)]
+pub struct Cup {
+    pub center: DVec3,
+    pub radius: f64,
+    pub depth: f64,
+    pub color: [f64; 3],
+}
+
+impl Cup {
+    /// Nearest hit: ray parameter, outward normal, and whether it is the cup's inside.
+    pub fn intersect(&self, o: DVec3, d: DVec3, tmin: f64, tmax: f64) -> Option<(f64, DVec3, bool)> {
+        let r = DVec3::new(self.radius, self.depth, self.radius);
+        let q = (o - self.center) / r;
+        let dd = d / r;
+        let a = dd.dot(dd);
+        let b = 2.0 * q.dot(dd);
+        let c = q.dot(q) - 1.0;
+        let disc = b * b - 4.0 * a * c;
+        if disc < 0.0 {
+            return None;
+        }
+        let sq = disc.sqrt();
+        for (k, t) in [(-b - sq) / (2.0 * a), (-b + sq) / (2.0 * a)].into_iter().enumerate() {
+            if t > tmin && t < tmax {
+                let p = o + d * t;
+                if p.y <= self.center.y {
+                    let n = ((p - self.center) / (r * r)).normalize();
+                    return Some((t, n, k == 1));
+                }
+            }
+        }
+        None
+    }
+}
+
+/// A backdrop plane behind the trunk (background kinds plain, gradient, texture).
+#[derive(Clone, Debug)]
+pub struct Backdrop {
+    pub point: DVec3,
+    /// Unit normal, toward the camera.
+    pub normal: DVec3,
+    /// Unit horizontal direction in the plane.
+    pub right: DVec3,
+    pub tex_seed: u64,
+}
+
 /// A pinhole camera pose in the world: centre and rotation whose rows are the camera's x (right),
 /// y (down) and z (forward) axes, so p_cam = rot · (p_world − centre).
 #[derive(Clone, Debug)]
@@ -266,6 +315,12 @@ pub struct Scene {
     pub exposure: f64,
     /// Distance from the depth camera centre to the middle of the tapping line, mm.
     pub camera_distance_mm: f64,
+    /// The style families' choices for this frame (all `None`: classic).
+    pub style: Style,
+    /// Whether the ground plane is there (not with a backdrop).
+    pub ground: bool,
+    pub backdrop: Option<Backdrop>,
+    pub cup: Option<Cup>,
 }
 
 /// Accepted camera distances, mm: the sampler's geometry (and the 16-bit depth) hold inside it.
@@ -276,11 +331,14 @@ pub const DISTANCE_MM: std::ops::RangeInclusive<f64> = 200.0..=10_000.0;
 pub struct SceneRanges {
     pub distance_mm: [f64; 2],
     pub slope_deg: [f64; 2],
+    /// Randomised style families (default: none, the classic look; `tapvision synth` defaults
+    /// to all).
+    pub styles: StyleSet,
 }
 
 impl Default for SceneRanges {
     fn default() -> Self {
-        SceneRanges { distance_mm: [500.0, 1500.0], slope_deg: [25.0, 35.0] }
+        SceneRanges { distance_mm: [500.0, 1500.0], slope_deg: [25.0, 35.0], styles: StyleSet::CLASSIC }
     }
 }
 
@@ -326,14 +384,19 @@ impl Scene {
         let mut rng = Rng::new(seed);
         let lighting = lighting.unwrap_or(Lighting::ALL[rng.below(3) as usize]);
         let age_years = age.unwrap_or(1 + rng.below(3) as u32);
+        // The families draw from their own streams: the classic stream below stays as it was.
+        let style = Style::draw(seed, ranges.styles, lighting);
+        let geometry = style.geometry.clone();
 
         // Main trunk: lean up to 6° toward a random azimuth; girth 50–100 cm.
-        let lean = rng.range(0.0, 6.0f64).to_radians();
+        let lean_deg = rng.range(0.0, 6.0f64);
+        let lean = geometry.as_ref().map_or(lean_deg, |g| g.lean_deg).to_radians();
         let lean_az = rng.range(0.0, std::f64::consts::TAU);
         let axis = DVec3::new(lean.sin() * lean_az.cos(), lean.cos(), lean.sin() * lean_az.sin()).normalize();
         let (e1, e2) = frame_around(axis, rng.range(0.0, std::f64::consts::PI));
         let a1 = rng.range(85.0, 160.0);
         let a2 = a1 * rng.range(0.82, 0.97);
+        let (a1, a2) = geometry.as_ref().map_or((a1, a2), |g| (g.radius_mm, g.radius_mm * g.ratio));
         let trunk = Trunk {
             base: DVec3::ZERO,
             axis,
@@ -435,9 +498,14 @@ impl Scene {
                     ground_seed: rng.fork(),
                     exposure: 1.0,
                     camera_distance_mm: dist,
+                    style,
+                    ground: true,
+                    backdrop: None,
+                    cup: None,
                 };
                 scene.add_clutter(&mut rng, mid);
                 scene.set_lights(&mut rng);
+                scene.apply_style(mid);
                 return scene;
             }
         }
@@ -526,6 +594,123 @@ impl Scene {
             Lighting::Cloudy => rng.range(0.85, 1.15),
             Lighting::Night => rng.range(0.8, 1.2),
         };
+    }
+}
+
+impl Scene {
+    /// Points of the panel (and just below its cut) whose lines of sight must stay clear.
+    fn panel_probes(&self) -> Vec<DVec3> {
+        let mut out = Vec::new();
+        for u in [0.0, 0.25, 0.5, 0.75, 1.0] {
+            let th = self.panel.theta_at(u * self.panel.span());
+            let h0 = self.panel.line_h(u * self.panel.span());
+            for dh in [-40.0, 0.0, self.panel.band] {
+                out.push(self.trunk.surface(th, h0 + dh));
+            }
+        }
+        out
+    }
+
+    /// What the style families place in the scene once it is sampled (the classic look when
+    /// none is on): lights, background, the cup. Draws come from the families' placement streams.
+    fn apply_style(&mut self, target: DVec3) {
+        if let Some(l) = self.style.light.clone() {
+            if let Some(el) = l.elevation_deg {
+                let az = self.sun_dir.z.atan2(self.sun_dir.x);
+                let el = el.to_radians();
+                self.sun_dir = DVec3::new(el.cos() * az.cos(), el.sin(), el.cos() * az.sin());
+            }
+            if let Some([x, y]) = l.lamp_offset_mm {
+                let z = if l.kind == LightKind::Flash { 0.0 } else { -30.0 };
+                self.lamp = self.camera.centre + self.camera.dir_to_world(DVec3::new(x, y, z));
+            }
+        }
+        if let Some(bg) = self.style.background.clone() {
+            if bg.kind != BackgroundKind::Forest {
+                self.neighbours.clear();
+                self.bushes.clear();
+            }
+            let cam = self.camera.centre;
+            let to = target - cam;
+            let fwd = DVec3::new(to.x, 0.0, to.z).normalize_or(DVec3::Z);
+            if bg.has_backdrop() {
+                self.ground = false;
+                let axis_pt = self.trunk.center(self.trunk.height_of(target));
+                let dist = bg.distance_mm.max(self.trunk.semi[0] + 350.0);
+                let mut rng = Family::Background.placement_rng(self.seed);
+                self.backdrop = Some(Backdrop {
+                    point: axis_pt + fwd * dist,
+                    normal: -fwd,
+                    right: DVec3::new(-fwd.z, 0.0, fwd.x),
+                    tex_seed: rng.fork(),
+                });
+            }
+            if bg.kind == BackgroundKind::Trunks {
+                self.add_trunks_at_all_depths(bg.neighbours, fwd);
+            }
+        }
+        if let Some(cup) = self.style.panel.as_ref().and_then(|p| p.cup.clone()) {
+            let p = &self.panel;
+            let th = p.theta_at(0.0);
+            let h = p.line_h(0.0) - p.end_half_h - cup.drop_mm;
+            let at = self.trunk.surface(th, h);
+            let n = self.trunk.normal_at(th, h);
+            let nh = DVec3::new(n.x, 0.0, n.z).normalize_or(n);
+            self.cup = Some(Cup {
+                center: at + nh * (cup.radius_mm + 4.0),
+                radius: cup.radius_mm,
+                depth: cup.radius_mm * 0.8,
+                color: cup.color,
+            });
+        }
+    }
+
+    /// Background kind `trunks`: trunks anywhere from 0.4 to 14 m from the camera inside its
+    /// field of view (near ones included), kept off the camera, the main trunk and the lines
+    /// of sight to the panel.
+    fn add_trunks_at_all_depths(&mut self, n: u32, fwd: DVec3) {
+        let mut rng = Family::Background.placement_rng(self.seed ^ 0x7275);
+        let cam = self.camera.centre;
+        let cam_g = DVec3::new(cam.x, 0.0, cam.z);
+        let side = DVec3::new(-fwd.z, 0.0, fwd.x);
+        let probes = self.panel_probes();
+        let base = self.trunk.base;
+        let mut placed = 0;
+        for _ in 0..300 {
+            if placed >= n {
+                break;
+            }
+            let along = rng.range(0.4, 14.0) * 1000.0;
+            let lateral = along * rng.range(-40.0, 40.0f64).to_radians().tan();
+            let pos = cam_g + fwd * along + side * lateral;
+            let r = rng.range(60.0, 220.0);
+            let lean = rng.range(0.0, 4.0f64).to_radians();
+            let az = rng.range(0.0, std::f64::consts::TAU);
+            let phase = rng.range(0.0, 3.0);
+            let ratio = rng.range(0.85, 1.0);
+            let bark = bark_color(&mut rng);
+            let tex_seed = rng.fork();
+            if (pos - cam_g).length() < r + 300.0
+                || (pos - DVec3::new(base.x, 0.0, base.z)).length() < r + self.trunk.semi[0] + 150.0
+                || probes.iter().any(|&p| segment_distance(DVec3::new(pos.x, p.y, pos.z), cam, p) < r + 150.0)
+            {
+                continue;
+            }
+            let axis = DVec3::new(lean.sin() * az.cos(), lean.cos(), lean.sin() * az.sin());
+            let (e1, e2) = frame_around(axis, phase);
+            self.neighbours.push(Trunk {
+                base: pos,
+                axis,
+                e1,
+                e2,
+                semi: [r, r * ratio],
+                taper: 4e-5,
+                height: 8000.0,
+                tex_seed,
+                bark,
+            });
+            placed += 1;
+        }
     }
 }
 
