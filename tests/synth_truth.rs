@@ -145,6 +145,13 @@ fn label_polygons_match_render_and_depth() {
             }
             let q = v(p) - c0;
             let r = (q - ax * q.dot(ax)).length();
+            // A backdrop or trunk close behind (background style family) has depth where the
+            // colour camera, 52 mm to the side, still sees the trunk's rim (registration
+            // parallax): points well behind the axis are that background, not a label error.
+            let behind = p[2] - (c0 + ax * q.dot(ax)).z;
+            if f.scene.style.background.is_some() && behind > rmax + 30.0 {
+                continue;
+            }
             let ok = r > rmin * 0.97 - 12.0 && r < rmax + 12.0;
             n += 1;
             on += ok as usize;
