@@ -5,7 +5,9 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use tapvision::geometry::Rig;
 use tapvision::synth::render::{BIT_END, BIT_START, BIT_TAPPED, BIT_TRUNK};
-use tapvision::synth::{render_frame, write_dataset, Family, Frame, Lighting, SceneRanges, Style, StyleSet, SynthOptions};
+use tapvision::synth::{
+    render_frame, write_dataset, Family, Frame, Lighting, SceneRanges, Style, StyleSet, SynthOptions,
+};
 
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("tapvision-styles-{}-{name}", std::process::id()));
@@ -192,7 +194,9 @@ fn marks_change_only_the_marks() {
         let n_px = c.rendered.classes.len() as i64;
         let near = |i: usize| {
             let i = i as i64;
-            [-w - 1, -w, -w + 1, -1, 0, 1, w - 1, w, w + 1].iter().any(|o| (0..n_px).contains(&(i + o)) && marks((i + o) as usize))
+            [-w - 1, -w, -w + 1, -1, 0, 1, w - 1, w, w + 1]
+                .iter()
+                .any(|o| (0..n_px).contains(&(i + o)) && marks((i + o) as usize))
         };
         let (outside, _) = mean_diff(&c, &s, |i| !near(i));
         assert_eq!(outside, 0.0, "seed {seed}: pixels away from the marks changed");

@@ -9,7 +9,15 @@ use super::style::CameraStyle;
 use rayon::prelude::*;
 
 /// Develop a linear radiance image (row-major, `w`×`h`) to 8-bit sRGB RGB.
-pub fn develop(img: Vec<[f32; 3]>, w: usize, h: usize, cs: &CameraStyle, exposure: f64, seed: u64, night: bool) -> Vec<u8> {
+pub fn develop(
+    img: Vec<[f32; 3]>,
+    w: usize,
+    h: usize,
+    cs: &CameraStyle,
+    exposure: f64,
+    seed: u64,
+    night: bool,
+) -> Vec<u8> {
     // Pixel sizes are at 1920 px width.
     let px = w as f64 / 1920.0;
     let gain: [f32; 3] = std::array::from_fn(|j| (exposure * cs.exposure * cs.white_balance[j]) as f32);

@@ -9,9 +9,9 @@
 //! frames and an ultralytics-ready data set.
 pub mod contour;
 pub mod dataset;
+pub mod develop;
 pub mod render;
 pub mod rng;
-pub mod develop;
 pub mod scene;
 pub mod style;
 pub mod truth;

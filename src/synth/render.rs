@@ -5,7 +5,9 @@
 //! depend on the number of threads.
 use super::rng::{fbm2, hash3, hash_normal, value_noise2};
 use super::scene::{Lighting, Scene, Trunk};
-use super::style::{self, BackgroundKind, BackgroundStyle, BarkKind, BarkStyle, Mark, MarkKind, PanelStyle, Style, TextureKind};
+use super::style::{
+    self, BackgroundKind, BackgroundStyle, BarkKind, BarkStyle, Mark, MarkKind, PanelStyle, Style, TextureKind,
+};
 use crate::geometry::Rig;
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
@@ -145,9 +147,9 @@ fn styled_bark_albedo(b: &BarkStyle, tr: &Trunk, main: bool, s: f64, h: f64) -> 
         }
         BarkKind::Fissured => {
             let warp = fbm2(seed ^ 0x11, s / 40.0, h / 300.0, 3);
-            let q = s / 11.0 + 3.0 * warp;
+            let q = s / 24.0 + 2.0 * warp;
             let plate = value_noise2(seed ^ 0x22, q.floor(), h / 180.0);
-            let fis = smoothstep(0.72, 0.92, (q.fract() - 0.5).abs() * 2.0);
+            let fis = smoothstep(0.6, 0.85, (q.fract() - 0.5).abs() * 2.0);
             (1.0 - 0.6 * k.min(1.4) * fis) * (1.0 + 0.25 * k * (2.0 * fine - 1.0)) * (0.85 + 0.3 * plate)
         }
         BarkKind::Smooth => 1.0 + 0.12 * k * (2.0 * fbm2(seed, s / 90.0, h / 200.0, 3) - 1.0),

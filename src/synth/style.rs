@@ -33,8 +33,15 @@ pub enum Family {
 }
 
 impl Family {
-    pub const ALL: [Family; 7] =
-        [Family::Bark, Family::Panel, Family::Marks, Family::Background, Family::Light, Family::Camera, Family::Geometry];
+    pub const ALL: [Family; 7] = [
+        Family::Bark,
+        Family::Panel,
+        Family::Marks,
+        Family::Background,
+        Family::Light,
+        Family::Camera,
+        Family::Geometry,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -135,7 +142,11 @@ fn pick<T: Copy>(rng: &mut Rng, items: &[T]) -> T {
 
 fn jitter(rng: &mut Rng, c: Rgb, each: f64, all: f64) -> Rgb {
     let k = rng.range(1.0 - all, 1.0 + all);
-    [c[0] * k * rng.range(1.0 - each, 1.0 + each), c[1] * k * rng.range(1.0 - each, 1.0 + each), c[2] * k * rng.range(1.0 - each, 1.0 + each)]
+    [
+        c[0] * k * rng.range(1.0 - each, 1.0 + each),
+        c[1] * k * rng.range(1.0 - each, 1.0 + each),
+        c[2] * k * rng.range(1.0 - each, 1.0 + each),
+    ]
 }
 
 /// The choices drawn for one frame, one entry per randomised family (absent: classic).
@@ -321,7 +332,8 @@ impl PanelStyle {
         let wet_mm = rng.range(10.0, 40.0);
         let cut_latex = rng.range(0.0, 0.9);
         let dried = rng.range(0.0, 0.6);
-        let latex_color = std::array::from_fn(|i| [0.82, 0.80, 0.72][i] + ([0.62, 0.52, 0.30][i] - [0.82, 0.80, 0.72][i]) * dried);
+        let latex_color =
+            std::array::from_fn(|i| [0.82, 0.80, 0.72][i] + ([0.62, 0.52, 0.30][i] - [0.82, 0.80, 0.72][i]) * dried);
         let n = rng.below(7);
         let streaks = (0..n)
             .map(|_| Streak { at: rng.f64(), width_mm: rng.range(1.2, 3.5), length_mm: rng.range(15.0, 160.0) })
@@ -331,13 +343,24 @@ impl PanelStyle {
             let color = match kind {
                 CupKind::Plastic => pick(
                     rng,
-                    &[[0.03, 0.03, 0.03], [0.70, 0.70, 0.68], [0.05, 0.12, 0.45], [0.45, 0.05, 0.04], [0.06, 0.30, 0.08]],
+                    &[
+                        [0.03, 0.03, 0.03],
+                        [0.70, 0.70, 0.68],
+                        [0.05, 0.12, 0.45],
+                        [0.45, 0.05, 0.04],
+                        [0.06, 0.30, 0.08],
+                    ],
                 ),
                 CupKind::Clay => [0.42, 0.22, 0.12],
                 CupKind::Coconut => [0.20, 0.12, 0.06],
                 CupKind::Metal => [0.45, 0.46, 0.48],
             };
-            CupStyle { kind, color: jitter(rng, color, 0.05, 0.1), radius_mm: rng.range(40.0, 65.0), drop_mm: rng.range(80.0, 220.0) }
+            CupStyle {
+                kind,
+                color: jitter(rng, color, 0.05, 0.1),
+                radius_mm: rng.range(40.0, 65.0),
+                drop_mm: rng.range(80.0, 220.0),
+            }
         });
         PanelStyle { kind, cut_color, regrow, stripe, moist, wet_mm, cut_latex, latex_color, streaks, cup }
     }
