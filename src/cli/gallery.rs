@@ -13,10 +13,11 @@ use std::path::{Path, PathBuf};
 // A negative number is a value (and then a range error naming its option), not a flag.
 #[command(allow_negative_numbers = true)]
 pub struct Args {
-    /// A data set written by `tapvision synth`.
-    #[arg(long)]
-    pub data: PathBuf,
-    /// Number of frames (the first ones in id order).
+    /// A data set written by `tapvision synth` (repeat for several: their frames follow each
+    /// other on the sheet).
+    #[arg(long, required = true)]
+    pub data: Vec<PathBuf>,
+    /// Number of frames of each data set (the first ones in id order).
     #[arg(long, default_value_t = 6, value_parser = int_in::<usize>(1..=64))]
     pub count: usize,
     /// Frames per row.
@@ -25,9 +26,59 @@ pub struct Args {
     /// Width of each colour tile in pixels.
     #[arg(long, default_value_t = 640, value_parser = int_in::<u32>(32..=2048))]
     pub tile: u32,
-    /// Output PNG.
+    /// Output image (PNG, or JPEG for a .jpg name).
     #[arg(long, default_value = "gallery.png")]
     pub out: PathBuf,
+    /// Colour only, no labels or depth, captioned with the data set's style set and each
+    /// family's drawn kind (docs/synth-styles.jpg is made so).
+    #[arg(long)]
+    pub plain: bool,
+}
+
+/// Draw one frame folder as its colour image at width `tile`, captioned with `styles` (the data
+/// set's style set) and the kinds its truth.json records per family.
+pub fn plain_tile(dir: &Path, tile: u32, styles: &str) -> Result<image::RgbImage> {
+    let color = image::open(dir.join("color.png")).map_err(|e| Error::io(dir.join("color.png"), e))?.to_rgb8();
+    let truth: serde_json::Value = serde_json::from_slice(&crate::files::read_file(dir.join("truth.json"))?)
+        .map_err(|e| Error::io(dir.join("truth.json"), format!("not a truth.json: {e}")))?;
+    let (w, h) = color.dimensions();
+    let th = (h as f32 * tile as f32 / w as f32).round() as u32;
+    let mut c = Canvas::new(image::imageops::resize(&color, tile, th, image::imageops::FilterType::Triangle));
+    let mut parts = Vec::new();
+    if let Some(st) = truth.get("style").and_then(|v| v.as_object()) {
+        for (family, v) in st {
+            if let Some(k) = v.get("kind").and_then(|k| k.as_str()) {
+                parts.push(format!("{family}:{k}"));
+            }
+        }
+    }
+    let (_, lh) = crate::draw::text_size("X", 2);
+    c.label(4.0, 4.0, styles, WHITE, BLACK, 2);
+    // The kinds, wrapped to the tile's width.
+    let mut lines: Vec<String> = Vec::new();
+    for p in parts {
+        match lines.last_mut() {
+            Some(l) if crate::draw::text_size(&format!("{l} {p}"), 1).0 + 8 < tile => {
+                l.push(' ');
+                l.push_str(&p);
+            }
+            _ => lines.push(p),
+        }
+    }
+    let (_, sh) = crate::draw::text_size("X", 1);
+    for (i, l) in lines.iter().enumerate() {
+        c.label(4.0, (8 + lh + i as u32 * (sh + 3)) as f32, l, WHITE, BLACK, 1);
+    }
+    Ok(c.into_image())
+}
+
+/// The style set a data set's manifest records (`classic` for sets written before the styles).
+fn manifest_styles(data: &Path) -> String {
+    crate::files::read_file(data.join("manifest.json"))
+        .ok()
+        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+        .and_then(|m| m.get("styles").and_then(|s| s.as_str()).map(String::from))
+        .unwrap_or_else(|| "classic".into())
 }
 
 /// What [`frame_tile`] reads from a frame folder.
@@ -102,18 +153,26 @@ pub fn frame_tile(dir: &Path, tile: u32) -> Result<image::RgbImage> {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let frames = args.data.join("frames");
-    let rd = std::fs::read_dir(&frames).map_err(|e| Error::io(&frames, e))?;
-    let mut ids: Vec<PathBuf> =
-        rd.filter_map(|e| e.ok()).map(|e| e.path()).filter(|p| p.join("truth.json").exists()).collect();
-    ids.sort();
-    ids.truncate(args.count.max(1));
-    if ids.is_empty() {
-        return Err(Error::io(&frames, "no frames with truth.json"));
+    let mut ids: Vec<(PathBuf, String)> = Vec::new();
+    for data in &args.data {
+        let frames = data.join("frames");
+        let rd = std::fs::read_dir(&frames).map_err(|e| Error::io(&frames, e))?;
+        let mut these: Vec<PathBuf> =
+            rd.filter_map(|e| e.ok()).map(|e| e.path()).filter(|p| p.join("truth.json").exists()).collect();
+        these.sort();
+        these.truncate(args.count.max(1));
+        if these.is_empty() {
+            return Err(Error::io(&frames, "no frames with truth.json"));
+        }
+        let styles = manifest_styles(data);
+        ids.extend(these.into_iter().map(|d| (d, styles.clone())));
     }
-    let inputs: Vec<PathBuf> = ids.iter().flat_map(|d| FRAME_FILES.map(|n| d.join(n))).collect();
+    let inputs: Vec<PathBuf> = ids.iter().flat_map(|(d, _)| FRAME_FILES.map(|n| d.join(n))).collect();
     super::outputs::refuse_overwriting_inputs(&inputs, std::slice::from_ref(&args.out))?;
-    let tiles: Vec<image::RgbImage> = ids.iter().map(|d| frame_tile(d, args.tile)).collect::<Result<_>>()?;
+    let tiles: Vec<image::RgbImage> = ids
+        .iter()
+        .map(|(d, styles)| if args.plain { plain_tile(d, args.tile, styles) } else { frame_tile(d, args.tile) })
+        .collect::<Result<_>>()?;
     let cols = args.cols.clamp(1, tiles.len());
     let rows = tiles.len().div_ceil(cols);
     let (tw, th) =
