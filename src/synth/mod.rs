@@ -7,6 +7,10 @@
 //! through the Kinect V2 rig of camera.json (colour + ToF depth with noise, flying pixels and
 //! holes); [`truth::Truth`] holds the exact geometry in the depth camera frame; [`dataset`] writes
 //! frames and an ultralytics-ready data set.
+//!
+//! [`style`] adds the style families (bark, panel, marks, background, light, camera, geometry)
+//! for domain randomisation: each draws from its own stream of the frame seed, so the classic
+//! look (no family, [`SceneRanges::default`]) is exactly what the renderer drew before them.
 pub mod contour;
 pub mod dataset;
 pub mod develop;
