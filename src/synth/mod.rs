@@ -7,15 +7,22 @@
 //! through the Kinect V2 rig of camera.json (colour + ToF depth with noise, flying pixels and
 //! holes); [`truth::Truth`] holds the exact geometry in the depth camera frame; [`dataset`] writes
 //! frames and an ultralytics-ready data set.
+//!
+//! [`style`] adds the style families (bark, panel, marks, background, light, camera, geometry)
+//! for domain randomisation: each draws from its own stream of the frame seed, so the classic
+//! look (no family, [`SceneRanges::default`]) is exactly what the renderer drew before them.
 pub mod contour;
 pub mod dataset;
+pub mod develop;
 pub mod render;
 pub mod rng;
 pub mod scene;
+pub mod style;
 pub mod truth;
 
 pub use dataset::{write_dataset, DatasetSummary, SynthOptions};
 pub use scene::{Lighting, Scene, SceneRanges};
+pub use style::{Family, Style, StyleSet};
 pub use truth::Truth;
 
 use crate::detect::labels::LabelPolygon;
