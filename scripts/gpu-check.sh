@@ -207,7 +207,11 @@ bench() {  # bench SIZE(HxW) PRECISION(f32|f16) REQUIRED
     local size="$1" prec="$2" imgsz
     imgsz="${size%x*},${size#*x}"
     [ "$size" = 640x640 ] && imgsz=640
-    local cmd=("${tv_env[@]}" "$tv" bench --weights "$weights" --imgsz "$imgsz" --runs "$runs" --warmup "$warmup" --json -)
+    local envs=("${tv_env[@]}")
+    # f16 runs on the gpu kernel table only: the default on a GPU, forced here so a software
+    # Vulkan device (the dry run) runs the f16 rows too, unless --kernels chose a table
+    if [ "$prec" = f16 ] && [ -z "$kernels" ]; then envs=(env TAPVISION_KERNELS=gpu); fi
+    local cmd=("${envs[@]}" "$tv" bench --weights "$weights" --imgsz "$imgsz" --runs "$runs" --warmup "$warmup" --json -)
     M_SIZE="$size" M_PREC="$prec"
     if [ "$prec" = f32 ]; then  # f32 is what a binary without --precision runs
         FB_PAT="unexpected argument '--precision'"
