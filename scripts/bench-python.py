@@ -1,7 +1,7 @@
 """Per-frame overhead of the Python bindings over the library call they wrap.
 
     .venv/bin/pip install ./bindings/python
-    target/release/tapvision synth --out /tmp/frames --count 3 --seed 20261214 --size 640x360
+    target/release/tapvision synth --out /tmp/frames --count 3 --seed 20261214 --size 640x360 --styles classic
     .venv/bin/python scripts/bench-python.py /tmp/frames/frames/* --runs 5
 
 For every frame, `Pipeline.solve` is timed around the Python call (array checks, the pixel copy,

@@ -12,10 +12,12 @@ OUT=${2:-heldout-eval}
 SEED=${SEED:-5000}
 COUNT=${COUNT:-50}
 SIZE=${SIZE:-640x360}
+# The look the bundled model was trained on; STYLES=all for the randomised families.
+STYLES=${STYLES:-classic}
 bash scripts/setup.sh
 cargo build --release
 T=./target/release/tapvision
-[ -d "$OUT/data/frames" ] || "$T" synth --out "$OUT/data" --count "$COUNT" --seed "$SEED" --size "$SIZE" --split 0/100
+[ -d "$OUT/data/frames" ] || "$T" synth --out "$OUT/data" --count "$COUNT" --seed "$SEED" --size "$SIZE" --styles "$STYLES" --split 0/100
 # One detector pass at the evaluation threshold (conf 0.001, as for mAP); the pose pipeline reads
 # the same detections back with its own threshold (conf 0.25, as `pose --weights`).
 "$T" detect --weights "$W" --conf 0.001 --no-overlay --out "$OUT/detections" "$OUT/data/images/val"

@@ -266,7 +266,7 @@ def copy_binary(src: Path, dst: Path) -> dict:
 def render_frames(binary: Path, out: Path, count: int, workdir: Path) -> list[str]:
     ds = workdir / "synth"
     run([str(binary), "synth", "--out", str(ds), "--count", str(count), "--seed", str(FRAME_SEED),
-         "--size", "640x360", "--threads", "2"])
+         "--size", "640x360", "--styles", "classic", "--threads", "2"])
     names = []
     for fd in sorted((ds / "frames").iterdir()):
         dst = out / fd.name
