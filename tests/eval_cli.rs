@@ -45,7 +45,8 @@ fn eval_writes_metrics_and_plots() {
 #[test]
 fn weights_run_the_detector_over_the_data_set() {
     // Two small rendered frames and the detect fixtures' tiny random-weight model: eval must
-    // run the detector on every val image and report metrics (near zero for random weights).
+    // run the detector on every val image and report metrics (near zero for random weights),
+    // also per kind of the style family the frames were rendered with.
     let root = std::env::temp_dir().join(format!("tapvision-eval-cli-w-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&root);
     tapvision::synth::write_dataset(&tapvision::synth::SynthOptions {
@@ -56,7 +57,10 @@ fn weights_run_the_detector_over_the_data_set() {
         color_size: (320, 180),
         lighting: None,
         age: None,
-        ranges: Default::default(),
+        ranges: tapvision::synth::SceneRanges {
+            styles: tapvision::synth::StyleSet::parse("background").unwrap(),
+            ..Default::default()
+        },
         progress: false,
         registered: false,
     })
@@ -75,6 +79,14 @@ fn weights_run_the_detector_over_the_data_set() {
         let v = all[kind]["map50_95"].as_f64().unwrap();
         assert!((0.0..=1.0).contains(&v), "{kind}: {v}");
     }
+    // one group per background kind drawn, together covering both frames
+    let groups = m["detection"]["groups"].as_array().unwrap();
+    let styled: Vec<&serde_json::Value> =
+        groups.iter().filter(|g| g["group"].as_str().unwrap().starts_with("background:")).collect();
+    let names: Vec<&str> = groups.iter().filter_map(|g| g["group"].as_str()).collect();
+    assert!(!styled.is_empty(), "no style groups among {names:?}");
+    let frames: u64 = styled.iter().map(|g| g["mask"]["images"].as_u64().unwrap_or(0)).sum();
+    assert_eq!(frames, 2, "the style groups hold every frame once: {styled:?}");
     // Labels without their images: a clear error, not a guess.
     let mut b = args(root.join("out2"));
     b.detections = None;

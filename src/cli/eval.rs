@@ -60,6 +60,21 @@ struct FrameRef {
     image: Option<PathBuf>,
     size: Option<(u32, u32)>,
     truth: Option<Truth>,
+    /// `family:kind` of each randomised style family of the frame (truth.json's `style`).
+    styles: Vec<String>,
+}
+
+/// The style groups of a frame, `family:kind` for each family its truth.json records under
+/// `style` (frames of `tapvision synth --styles ...`; none for classic frames).
+fn style_groups(truth_json: &Path) -> Result<Vec<String>> {
+    let text = crate::files::read_file(truth_json)?;
+    let v: serde_json::Value =
+        serde_json::from_slice(&text).map_err(|e| Error::input(format!("{}: {e}", truth_json.display())))?;
+    let Some(style) = v.get("style").and_then(|s| s.as_object()) else { return Ok(Vec::new()) };
+    Ok(style
+        .iter()
+        .filter_map(|(family, choice)| choice.get("kind").and_then(|k| k.as_str()).map(|k| format!("{family}:{k}")))
+        .collect())
 }
 
 /// Run the detector over `images` (stem, path) with evaluation settings: a low confidence
@@ -93,9 +108,9 @@ fn list_frames(args: &Args) -> Result<Vec<FrameRef>> {
         stems.sort();
         for stem in stems {
             let truth_path = frames_dir.map(|f| f.join(&stem).join("truth.json"));
-            let truth = match truth_path {
-                Some(p) if p.exists() => Some(Truth::load(&p)?),
-                _ => None,
+            let (truth, styles) = match truth_path {
+                Some(p) if p.exists() => (Some(Truth::load(&p)?), style_groups(&p)?),
+                _ => (None, Vec::new()),
             };
             frames.push(FrameRef {
                 labels: labels_dir.join(format!("{stem}.txt")),
@@ -105,6 +120,7 @@ fn list_frames(args: &Args) -> Result<Vec<FrameRef>> {
                 size: images_dir.and_then(|d| io::image_size(d, &stem)),
                 stem,
                 truth,
+                styles,
             });
         }
         Ok(())
@@ -153,13 +169,16 @@ fn check_outputs(args: &Args, frames: &[FrameRef]) -> Result<()> {
     super::outputs::refuse_overwriting_inputs(&inputs, &OUTPUTS.map(|n| args.out.join(n)))
 }
 
-/// Scene groups of a frame: "all", its lighting and its age group (when truth tags exist).
+/// Scene groups of a frame: "all", its lighting and its age group (when truth tags exist),
+/// and `family:kind` of each style family it was rendered with (the held-out-style protocol:
+/// a family's rows show how a model does on each of its kinds).
 fn groups_of(f: &FrameRef) -> Vec<String> {
     let mut g = vec!["all".to_string()];
     if let Some(t) = &f.truth {
         g.push(t.scene.lighting.clone());
         g.push(format!("age {}", t.scene.age_group));
     }
+    g.extend(f.styles.iter().cloned());
     g
 }
 
@@ -270,8 +289,10 @@ pub fn run(args: Args) -> Result<Outcome> {
     let mut pose_plot = None;
     if let Some(dir) = &args.poses {
         let mut samples = Vec::new();
+        let mut sample_groups = Vec::new();
         for f in &frames {
             let Some(t) = &f.truth else { continue };
+            sample_groups.push(groups_of(f));
             let cands = [dir.join(&f.stem).join("poses.json"), dir.join(format!("{}.json", f.stem))];
             let est = match cands.iter().find(|p| p.exists()) {
                 Some(p) => Some(io::load_poses(p)?),
@@ -284,9 +305,9 @@ pub fn run(args: Args) -> Result<Outcome> {
         }
         unscored += samples.iter().filter(|s| !s.returned).count();
         let mut groups: BTreeMap<String, Vec<&eval::SampleResult>> = BTreeMap::new();
-        for s in &samples {
-            for g in ["all".to_string(), s.lighting.clone(), format!("age {}", s.age_group)] {
-                groups.entry(g).or_default().push(s);
+        for (s, gs) in samples.iter().zip(&sample_groups) {
+            for g in gs {
+                groups.entry(g.clone()).or_default().push(s);
             }
         }
         let mut names: Vec<String> = groups.keys().cloned().collect();
