@@ -82,7 +82,7 @@ fn synth_frame(dir: &Path) -> PathBuf {
     let out = bin()
         .args(["synth", "--out"])
         .arg(dir)
-        .args(["--count", "1", "--seed", "77", "--size", "640x360"])
+        .args(["--count", "1", "--seed", "77", "--size", "640x360", "--styles", "classic"])
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));

@@ -105,7 +105,8 @@ def test_labelme_to_dataset_to_eval_round_trip(tmp_path):
     if exe is None or not exe.exists():
         pytest.fail("the engine binary is needed (cargo build --release, or set TAPVISION_BIN)")
     synth = tmp_path / "synth"
-    subprocess.run([str(exe), "synth", "--out", str(synth), "--count", "2", "--seed", "20261214", "--size", "640x360"],
+    subprocess.run([str(exe), "synth", "--out", str(synth), "--count", "2", "--seed", "20261214", "--size", "640x360",
+                    "--styles", "classic"],
                    check=True, capture_output=True)
     src = tmp_path / "labelme"
     src.mkdir()

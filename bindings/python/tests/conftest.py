@@ -54,7 +54,7 @@ def frames(tmp_path_factory, cli) -> list[Path]:
     """Two held-out synthetic frames at the bundled model's size (the demo's seed)."""
     out = tmp_path_factory.mktemp("synth") / "set"
     subprocess.run([str(cli), "synth", "--out", str(out), "--count", "2", "--seed", "20261214",
-                    "--size", "640x360"], check=True, capture_output=True)
+                    "--size", "640x360", "--styles", "classic"], check=True, capture_output=True)
     found = sorted(p for p in (out / "frames").iterdir() if p.is_dir())
     assert len(found) == 2
     return found
