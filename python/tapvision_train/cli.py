@@ -1,7 +1,7 @@
 """tapvision's training companion: train YOLOv8n-rubber (or any ultralytics segmentation YAML) with
 the NWD box loss, export checkpoints to the engine's weights file, and make reference fixtures.
 
-    python -m tapvision_train {reference,train,export,crops,labelme} --help
+    python -m tapvision_train {reference,train,finetune,export,crops,labelme} --help
 """
 
 from __future__ import annotations
@@ -49,15 +49,20 @@ def _parse_value(v: str):
     return v
 
 
-def _train(a: argparse.Namespace) -> int:
-    from .train import best_checkpoint, train
-
+def _extra(items: list[str]) -> dict:
     extra = {}
-    for item in a.extra:
+    for item in items:
         k, sep, v = item.partition("=")
         if not sep:
             raise ValueError(f"extra training argument {item!r} is not key=value")
         extra[k.strip()] = _parse_value(v)
+    return extra
+
+
+def _train(a: argparse.Namespace) -> int:
+    from .train import best_checkpoint, train
+
+    extra = _extra(a.extra)
     overrides = dict(
         imgsz=a.imgsz, epochs=a.epochs, batch=a.batch, workers=a.workers, device=a.device,
         project=a.project, name=a.name, patience=a.patience, time=a.time, seed=a.seed,
@@ -73,6 +78,24 @@ def _train(a: argparse.Namespace) -> int:
         from .export import export
 
         print(f"exported: {export(best_checkpoint(t), a.export, dtype=a.dtype)}")
+    return 0
+
+
+def _finetune(a: argparse.Namespace) -> int:
+    from .finetune import finetune
+    from .train import best_checkpoint
+
+    overrides = dict(
+        imgsz=a.imgsz, epochs=a.epochs, patience=a.patience, batch=a.batch, lr0=a.lr0, workers=a.workers,
+        device=a.device, project=a.project, name=a.name, exist_ok=a.exist_ok or None, seed=a.seed,
+        plots=(False if a.no_plots else None),
+    )
+    overrides.update(_extra(a.extra))
+    t, out = finetune(a.data, weights=a.weights, export=a.export, dtype=a.dtype, blur=a.blur, noise=a.noise,
+                      **overrides)
+    print(f"best checkpoint: {best_checkpoint(t)}")
+    if out:
+        print(f"exported: {out}")
     return 0
 
 
@@ -173,6 +196,48 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--dtype", choices=["f16", "f32"], default="f16", help="dtype for --export (default f16)")
     t.add_argument("extra", nargs="*", metavar="key=value", help="further ultralytics training arguments")
     t.set_defaults(func=_train)
+
+    from .finetune import BUNDLED, FINETUNE_BLUR, FINETUNE_DEFAULTS as F, FINETUNE_NOISE
+
+    f = sub.add_parser(
+        "finetune",
+        help="fine-tune the bundled model (or any weights file) on your own labelled frames",
+        description="Start from a tapvision weights file and train on a data set of a few hundred frames "
+        "(e.g. `labelme`'s output), with the train command's NWD loss and masks and defaults for the job: "
+        f"{F['epochs']} epochs with early stopping after {F['patience']} without improvement, lr0 {F['lr0']:g} "
+        f"(a fifth of training from scratch), a {F['warmup_epochs']:g}-epoch warm-up, no mosaic, scale "
+        f"{F['scale']:g}, hsv_h/s/v {F['hsv_h']:g}/{F['hsv_s']:g}/{F['hsv_v']:g}, blur and noise on "
+        f"{FINETUNE_BLUR:g}/{FINETUNE_NOISE:g} of the images, and always fliplr=0 (a mirrored frame swaps "
+        "the start and end areas; fliplr>0 is refused). The data set must name the weights' classes in "
+        "their order. Any other ultralytics training argument can be given as key=value.",
+    )
+    f.add_argument("--data", required=True, help="ultralytics data YAML, e.g. DATASET/data.yaml from `labelme`")
+    f.add_argument("--weights", default=str(BUNDLED), metavar="W.safetensors",
+                   help="tapvision weights file to start from (default: the bundled models/yolov8n-rubber.safetensors)")
+    f.add_argument("--imgsz", type=int, default=P["imgsz"],
+                   help="training image size (default %(default)s, the size the engine runs at)")
+    f.add_argument("--epochs", type=int, default=F["epochs"], help="at most this many epochs (default %(default)s)")
+    f.add_argument("--patience", type=int, default=F["patience"],
+                   help="stop after this many epochs without a better validation fitness (default %(default)s)")
+    f.add_argument("--batch", type=int, default=P["batch"], help="batch size (default %(default)s)")
+    f.add_argument("--lr0", type=float, default=F["lr0"],
+                   help="initial learning rate (default %(default)s: a fifth of train's 0.01)")
+    f.add_argument("--blur", type=float, default=FINETUNE_BLUR,
+                   help="share of training images blurred (3 or 5 px Gaussian; default %(default)s)")
+    f.add_argument("--noise", type=float, default=FINETUNE_NOISE,
+                   help="share of training images given sensor noise (sigma 1-8 grey levels; default %(default)s)")
+    f.add_argument("--workers", type=int, default=None, help="data loader workers (ultralytics default 8)")
+    f.add_argument("--device", default=None, help="device: cpu, 0, ... (ultralytics default: auto)")
+    f.add_argument("--project", default=None, help="output project folder (ultralytics default runs/segment)")
+    f.add_argument("--name", default=None, help="run name (ultralytics default train)")
+    f.add_argument("--exist-ok", action="store_true", help="reuse an existing project/name folder")
+    f.add_argument("--seed", type=int, default=None, help="random seed (ultralytics default 0)")
+    f.add_argument("--no-plots", action="store_true", help="do not draw plots (no font download needed)")
+    f.add_argument("--export", default=None, metavar="OUT.safetensors",
+                   help="write the best checkpoint as a tapvision weights file (for eval/pose --weights)")
+    f.add_argument("--dtype", choices=["f16", "f32"], default="f16", help="dtype for --export (default f16)")
+    f.add_argument("extra", nargs="*", metavar="key=value", help="further ultralytics training arguments")
+    f.set_defaults(func=_finetune)
 
     e = sub.add_parser(
         "export",

@@ -22,6 +22,7 @@ from ultralytics.models.yolo.segment import SegmentationTrainer, SegmentationVal
 from ultralytics.nn.tasks import SegmentationModel
 from ultralytics.utils import DEFAULT_CFG, RANK, ops
 
+from .augment import add_blur_noise
 from .loss import NWD_CONSTANT, NWDSegmentationLoss
 from .masks import use_coverage_masks
 
@@ -125,6 +126,18 @@ class RubberSegmentationTrainer(SegmentationTrainer):
     nwd_ratio = 1.0
     nwd_constant = NWD_CONSTANT
     nwd_pixels = True
+    blur = 0.0  # per-image probabilities of augment.BlurNoise on the training set (0: not added)
+    noise = 0.0
+
+    def build_dataset(self, img_path: str, mode: str = "train", batch: int | None = None):
+        dataset = super().build_dataset(img_path, mode, batch)
+        if mode == "train":
+            add_blur_noise(dataset.transforms, self.blur, self.noise)
+        return dataset
+
+    def _close_dataloader_mosaic(self):
+        super()._close_dataloader_mosaic()  # rebuilds the training transforms: add ours again
+        add_blur_noise(self.train_loader.dataset.transforms, self.blur, self.noise)
 
     def get_model(self, cfg=None, weights=None, verbose=True):
         model = NWDSegmentationModel(
@@ -156,13 +169,16 @@ def train(
     nwd_pixels: bool = True,
     coverage_masks: bool = True,
     label_convention: str = "pixels",
+    blur: float = 0.0,
+    noise: float = 0.0,
     **overrides: Any,
 ) -> RubberSegmentationTrainer:
     """Train a segmentation model with the paper's defaults; returns the finished trainer
     (``trainer.best`` is the best checkpoint). ``overrides`` are ultralytics training arguments.
     ``coverage_masks`` rasterises the label polygons by pixel coverage (see ``masks.py``) instead of
     ultralytics' ``polygon2mask``, whose masks are larger than the polygons; ``label_convention``
-    says how the polygons sit on the pixels (``"pixels"``: as ``tapvision synth`` writes them)."""
+    says how the polygons sit on the pixels (``"pixels"``: as ``tapvision synth`` writes them).
+    ``blur`` and ``noise`` are the probabilities of ``augment.BlurNoise`` on each training image."""
     use_coverage_masks(coverage_masks, label_convention)
     args = {**PAPER_DEFAULTS, **{k: v for k, v in overrides.items() if v is not None}}
     args["model"] = str(model)
@@ -180,6 +196,8 @@ def train(
     trainer.nwd_ratio = nwd_ratio
     trainer.nwd_constant = nwd_constant
     trainer.nwd_pixels = nwd_pixels
+    trainer.blur = blur
+    trainer.noise = noise
     trainer.train()
     return trainer
 
