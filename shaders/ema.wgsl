@@ -94,19 +94,22 @@ fn gated(c: u32, pix: u32) -> f32 {
 var<workgroup> red: array<f32, 256>;
 
 //#if subgroups
-// Set by each entry point that reduces, from its subgroup builtins.
-var<private> sg_lane: u32;
-var<private> sg_id: u32;
-var<private> n_sg: u32;
+// The subgroup builtins of an entry point that reduces; it stores them in `subgroup`.
+struct Subgroup {
+    @builtin(subgroup_invocation_id) lane: u32,
+    @builtin(subgroup_id) id: u32,
+    @builtin(num_subgroups) count: u32,
+}
+var<private> subgroup: Subgroup;
 
 fn wg_sum(v: f32, lid: u32) -> f32 {
     let part = subgroupAdd(v);
-    if (sg_lane == 0u) {
-        red[sg_id] = part;
+    if (subgroup.lane == 0u) {
+        red[subgroup.id] = part;
     }
     workgroupBarrier();
     var t = 0.0;
-    for (var i = 0u; i < n_sg; i++) {
+    for (var i = 0u; i < subgroup.count; i++) {
         t += red[i];
     }
     workgroupBarrier();
@@ -135,15 +138,11 @@ fn ema_gn_stats(
     @builtin(workgroup_id) wid: vec3<u32>,
     @builtin(local_invocation_id) lid3: vec3<u32>,
 //#if subgroups
-    @builtin(subgroup_invocation_id) lane: u32,
-    @builtin(subgroup_id) sid: u32,
-    @builtin(num_subgroups) nsg: u32,
+    sg: Subgroup,
 //#endif
 ) {
 //#if subgroups
-    sg_lane = lane;
-    sg_id = sid;
-    n_sg = nsg;
+    subgroup = sg;
 //#endif
     let c = wid.x;
     let lid = lid3.x;
@@ -171,15 +170,11 @@ fn ema_softmax2(
     @builtin(workgroup_id) wid: vec3<u32>,
     @builtin(local_invocation_id) lid3: vec3<u32>,
 //#if subgroups
-    @builtin(subgroup_invocation_id) lane: u32,
-    @builtin(subgroup_id) sid: u32,
-    @builtin(num_subgroups) nsg: u32,
+    sg: Subgroup,
 //#endif
 ) {
 //#if subgroups
-    sg_lane = lane;
-    sg_id = sid;
-    n_sg = nsg;
+    subgroup = sg;
 //#endif
     let k = wid.x;
     let lid = lid3.x;
@@ -330,15 +325,11 @@ fn ema_gn_stats_q(
     @builtin(workgroup_id) wid: vec3<u32>,
     @builtin(local_invocation_id) lid3: vec3<u32>,
 //#if subgroups
-    @builtin(subgroup_invocation_id) lane: u32,
-    @builtin(subgroup_id) sid: u32,
-    @builtin(num_subgroups) nsg: u32,
+    sg: Subgroup,
 //#endif
 ) {
 //#if subgroups
-    sg_lane = lane;
-    sg_id = sid;
-    n_sg = nsg;
+    subgroup = sg;
 //#endif
     let c = wid.x;
     let lid = lid3.x;
@@ -357,15 +348,11 @@ fn ema_softmax2_q(
     @builtin(workgroup_id) wid: vec3<u32>,
     @builtin(local_invocation_id) lid3: vec3<u32>,
 //#if subgroups
-    @builtin(subgroup_invocation_id) lane: u32,
-    @builtin(subgroup_id) sid: u32,
-    @builtin(num_subgroups) nsg: u32,
+    sg: Subgroup,
 //#endif
 ) {
 //#if subgroups
-    sg_lane = lane;
-    sg_id = sid;
-    n_sg = nsg;
+    subgroup = sg;
 //#endif
     let k = wid.x;
     let lid = lid3.x;
