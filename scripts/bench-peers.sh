@@ -9,22 +9,8 @@
 # the release binary target/release/tapvision when it has been built (`cargo build --release`).
 # Every other argument goes to bench-peers.py unchanged (see its --help).
 set -euo pipefail
-here="$(cd "$(dirname "$0")" && pwd)"
-repo="$(dirname "$here")"
-venv="${TAPVISION_VENV:-.venv}"
-case "$venv" in /*) ;; *) venv="$repo/$venv" ;; esac
-if [ -n "${PYTHON:-}" ]; then
-    py="$PYTHON"
-elif [ -x "$venv/bin/python" ]; then
-    py="$venv/bin/python"
-else
-    py=python3
-fi
+source "$(dirname "$0")/peer-python.sh"
 args=("$@")
-has_tapvision=0
-for a in "$@"; do
-    case "$a" in --tapvision|--tapvision=*) has_tapvision=1 ;; esac
-done
 if [ "$has_tapvision" = 0 ] && [ -x "$repo/target/release/tapvision" ]; then
     args=(--tapvision "$repo/target/release/tapvision" "${args[@]}")
 fi

@@ -14,22 +14,8 @@
 # from the package registry (pip download) unless --wheels names a folder that has them.
 # Every argument goes to scripts/gpu-bundle.py (see its --help).
 set -euo pipefail
-here="$(cd "$(dirname "$0")" && pwd)"
-repo="$(dirname "$here")"
-venv="${TAPVISION_VENV:-.venv}"
-case "$venv" in /*) ;; *) venv="$repo/$venv" ;; esac
-if [ -n "${PYTHON:-}" ]; then
-    py="$PYTHON"
-elif [ -x "$venv/bin/python" ]; then
-    py="$venv/bin/python"
-else
-    py=python3
-fi
+source "$(dirname "$0")/peer-python.sh"
 args=("$@")
-has_tapvision=0
-for a in "$@"; do
-    case "$a" in --tapvision|--tapvision=*) has_tapvision=1 ;; esac
-done
 if [ "$has_tapvision" = 0 ]; then
     args=(--tapvision "$repo/target/release/tapvision" "${args[@]}")
 fi
