@@ -402,6 +402,7 @@ fn overlay_tints_masks_and_draws_boxes() {
         score: 0.87,
         box_xyxy: [25.0, 15.0, 70.0, 50.0],
         mask: Some(m),
+        outline: None,
     };
     let ov = tapvision::detect::overlay(&img, &[d]);
     assert_eq!(ov.dimensions(), (120, 80));

@@ -5,7 +5,7 @@ use tapvision::detect::{Detection, Mask};
 use tapvision::eval::{evaluate, io::load_detections, ImagePair, IouKind};
 
 fn det(class_id: u32, score: f32, b: [f32; 4]) -> Detection {
-    Detection { class_id, class_name: String::new(), score, box_xyxy: b, mask: None }
+    Detection { class_id, class_name: String::new(), score, box_xyxy: b, mask: None, outline: None }
 }
 
 fn mask_det(class_id: u32, score: f32, w: u32, h: u32, r: [u32; 4]) -> Detection {
@@ -15,7 +15,7 @@ fn mask_det(class_id: u32, score: f32, w: u32, h: u32, r: [u32; 4]) -> Detection
             m.data[(y * w + x) as usize] = 1;
         }
     }
-    Detection { class_id, class_name: String::new(), score, box_xyxy: m.bbox().unwrap(), mask: Some(m) }
+    Detection { class_id, class_name: String::new(), score, box_xyxy: m.bbox().unwrap(), mask: Some(m), outline: None }
 }
 
 fn ap(gts: &[Detection], dts: &[Detection], kind: IouKind) -> (f64, f64) {

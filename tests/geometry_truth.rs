@@ -190,3 +190,56 @@ fn default_options_on_rendered_frames() {
         assert!(mean.iter().zip(half_paper).all(|(m, h)| *m <= h), "{name}: {mean:?}");
     }
 }
+
+#[test]
+fn sparse_label_polygons_are_fitted_through_their_vertices() {
+    // An annotator's polygon, as the independent renderer's hard frames have them: the traced
+    // outer boundary of the panel's pixel mask (pixel indices) simplified by Douglas–Peucker at
+    // 1.25 px of these 960×540 frames (2.5 px at 1920×1080), so its cut is a few chords, each up
+    // to that far off the true cut between its vertices. Read with its outline (the default for
+    // labels) the surface line trusts the vertices; without it (every column weighted alike, as
+    // for a network mask) it follows the chords.
+    use tapvision::detect::labels::{polygons_to_detections, LabelConvention, LabelPolygon};
+    use tapvision::synth::contour::mask_polygon;
+    let gpu = Gpu::new().unwrap();
+    let frames = 12;
+    let (mut with, mut without) = ([0.0; 6], [0.0; 6]);
+    let mut vertices = 0;
+    for k in 0..frames {
+        let scene = Scene::random(100 + k, 1.0);
+        let frame = scene.render();
+        let polygons: Vec<LabelPolygon> = frame
+            .detections
+            .iter()
+            .map(|d| {
+                let eps = if d.class_id == 0 { 1.25 } else { 0.3 };
+                LabelPolygon { class_id: d.class_id, points: mask_polygon(d.mask.as_ref().unwrap(), 0, eps).unwrap() }
+            })
+            .collect();
+        vertices += polygons.iter().find(|p| p.class_id == 0).unwrap().points.len();
+        let (w, h) = (scene.rig.color.width, scene.rig.color.height);
+        let dets = polygons_to_detections(&polygons, w, h, LabelConvention::Pixels);
+        let mut bare = dets.clone();
+        bare.iter_mut().for_each(|d| d.outline = None);
+        let opts = PoseOptions::default();
+        for (dets, sum) in [(&dets, &mut with), (&bare, &mut without)] {
+            let r = solve_frame(&gpu, &scene.rig, (w, h), &frame.depth, dets, &opts);
+            assert!(r.failure.is_none(), "frame {k}: {:?}", r.failure);
+            let e = pose_errors(&r.poses, &frame.truth);
+            for i in 0..6 {
+                sum[i] += e[i] / frames as f64;
+            }
+        }
+    }
+    eprintln!(
+        "panel outlines of {:.1} vertices on average; mean |dx| |dy| |dz| mm, a o n °: with the outline {:.2?}, without {:.2?}",
+        vertices as f64 / frames as f64,
+        with,
+        without
+    );
+    // Half the paper's Table 4 with the outline, and the height (y) and the tangent (o), which
+    // the chords bend, clearly better than without it.
+    let half_paper = [0.35, 0.37, 0.54, 0.83, 1.27, 1.13];
+    assert!(with.iter().zip(half_paper).all(|(m, h)| *m <= h), "{with:?}");
+    assert!(with[1] < 0.8 * without[1] && with[4] < 0.9 * without[4], "with {with:?}, without {without:?}");
+}

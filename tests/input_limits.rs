@@ -202,7 +202,20 @@ fn detections_json_is_checked_before_masks_are_decoded() {
             "5 masks of 16384x16384",
         ),
         (img.clone(), json!([{"class_id": 1, "score": 0.5, "box_xyxy": [0, 0, 1e39, 2]}]), "box_xyxy"),
+        (
+            img.clone(),
+            json!([{"class_id": 0, "score": 1, "box_xyxy": [0, 0, 2, 2], "outline": [[0, 0], [1, 1]]}]),
+            "outline needs ≥ 3 points",
+        ),
+        (
+            img.clone(),
+            json!([{"class_id": 0, "score": 1, "box_xyxy": [0, 0, 2, 2], "outline": [[0, 0], [1, 1e9], [2, 0]]}]),
+            "outline coordinate 1000000000",
+        ),
     ];
+    let with_outline =
+        json!([{"class_id": 0, "score": 1, "box_xyxy": [0, 0, 2, 2], "outline": [[0, 0], [1, 1], [2, 0]]}]);
+    assert_eq!(detections(img.clone(), with_outline), Ok(1));
     for (image, dets, needle) in cases {
         let e = detections(image, dets).unwrap_err();
         assert!(e.contains(needle), "{e:?} lacks {needle:?}");

@@ -191,7 +191,16 @@ fn rasterize_pixels(points: &[[f64; 2]], width: u32, height: u32) -> Mask {
     m
 }
 
-/// Polygons → detections with masks and tight boxes (score 1.0).
+/// A polygon's vertices in pixel-centre coordinates (integer values are pixel centres).
+fn pixel_centre_outline(points: &[[f64; 2]], convention: LabelConvention) -> Vec<[f64; 2]> {
+    let offset = match convention {
+        LabelConvention::Pixels => 0.0,
+        LabelConvention::Edges => 0.5,
+    };
+    points.iter().map(|p| [p[0] - offset, p[1] - offset]).collect()
+}
+
+/// Polygons → detections with masks, tight boxes (score 1.0) and their outlines.
 pub fn polygons_to_detections(
     polys: &[LabelPolygon],
     width: u32,
@@ -211,6 +220,7 @@ pub fn polygons_to_detections(
                 score: 1.0,
                 box_xyxy,
                 mask: Some(mask),
+                outline: Some(pixel_centre_outline(&p.points, convention)),
             })
         })
         .collect()

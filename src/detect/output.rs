@@ -20,6 +20,10 @@ pub struct DetectionJson {
     /// COCO RLE; absent for a boxes-only model.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub mask: Option<Rle>,
+    /// The label polygon of a labelled instance (pixel-centre coordinates); absent for the
+    /// network's detections.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub outline: Option<Vec<[f64; 2]>>,
 }
 
 /// The `<stem>.json` document.
@@ -41,6 +45,7 @@ impl DetectionsJson {
                     score: d.score,
                     box_xyxy: d.box_xyxy,
                     mask: d.mask.as_ref().map(|m| m.to_rle()),
+                    outline: d.outline.clone(),
                 })
                 .collect(),
         }

@@ -134,6 +134,7 @@ impl PostProcessor {
                 score: c.score,
                 box_xyxy: b,
                 mask: m,
+                outline: None,
             })
             .collect();
         let timings =

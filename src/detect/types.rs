@@ -131,4 +131,8 @@ pub struct Detection {
     pub box_xyxy: [f32; 4],
     /// Instance mask at the original image's resolution (None for a boxes-only model).
     pub mask: Option<Mask>,
+    /// The label polygon the mask was rasterised from, in pixel-centre coordinates (integer
+    /// values are pixel centres): labels only, None for the network's masks. Its vertices are
+    /// measured boundary points, its edges interpolation (geometry::outline).
+    pub outline: Option<Vec<[f64; 2]>>,
 }

@@ -22,6 +22,8 @@ struct DetJson {
     box_xyxy: [f32; 4],
     #[serde(default)]
     mask: Option<Rle>,
+    #[serde(default)]
+    outline: Option<Vec<[f64; 2]>>,
 }
 
 #[derive(Deserialize)]
@@ -46,11 +48,30 @@ pub fn parse_detections(bytes: &[u8]) -> Result<((u32, u32), Vec<Detection>)> {
     let n_masks = f.detections.iter().filter(|d| d.mask.is_some()).count();
     crate::check::masks_fit("detections", n_masks, w, h)?;
     let mut out = Vec::with_capacity(f.detections.len());
+    let mut outline_points = 0usize;
     for (i, d) in f.detections.into_iter().enumerate() {
         let at = |e: Error| Error::input(format!("detection {i}: {e}"));
         crate::check::finite_in("score", d.score as f64, &(0.0..=1.0)).map_err(at)?;
         if let Some(v) = d.box_xyxy.iter().find(|v| !v.is_finite()) {
             return Err(Error::input(format!("detection {i}: box_xyxy holds {v}, a box needs finite coordinates")));
+        }
+        if let Some(o) = &d.outline {
+            outline_points += o.len();
+            if outline_points > crate::detect::labels::MAX_POINTS {
+                return Err(Error::input(format!(
+                    "detection {i}: the outlines hold more than {} points",
+                    crate::detect::labels::MAX_POINTS
+                )));
+            }
+            if o.len() < 3 {
+                return Err(Error::input(format!("detection {i}: an outline needs ≥ 3 points, got {}", o.len())));
+            }
+            let limit = 1000.0 * w.max(h) as f64;
+            if let Some(v) = o.iter().flatten().find(|v| !v.is_finite() || v.abs() > limit) {
+                return Err(Error::input(format!(
+                    "detection {i}: outline coordinate {v} is not a pixel position of a {w}x{h} image"
+                )));
+            }
         }
         let mask = match d.mask {
             Some(rle) => {
@@ -72,6 +93,7 @@ pub fn parse_detections(bytes: &[u8]) -> Result<((u32, u32), Vec<Detection>)> {
             score: d.score,
             box_xyxy: d.box_xyxy,
             mask,
+            outline: d.outline,
         });
     }
     Ok(((w, h), out))

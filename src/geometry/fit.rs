@@ -464,36 +464,56 @@ pub struct Poly {
 
 impl Poly {
     pub fn fit(x: &[f64], y: &[f64], degree: usize) -> Option<Poly> {
-        if x.len() != y.len() || x.len() <= degree {
+        Poly::fit_weighted(x, y, &vec![1.0; x.len()], degree)
+    }
+
+    /// Weighted least squares: minimises Σ w_i (y_i − p(x_i))².
+    pub fn fit_weighted(x: &[f64], y: &[f64], w: &[f64], degree: usize) -> Option<Poly> {
+        if x.len() != y.len() || x.len() != w.len() || x.len() <= degree {
             return None;
         }
         let lo = x.iter().cloned().fold(f64::INFINITY, f64::min);
         let hi = x.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
         let shift = (lo + hi) / 2.0;
         let scale = if hi > lo { (hi - lo) / 2.0 } else { 1.0 };
-        let rows: Vec<Vec<f64>> =
-            x.iter().map(|&xi| (0..=degree).map(|k| ((xi - shift) / scale).powi(k as i32)).collect()).collect();
-        let coef = least_squares(&rows, y)?;
+        let rows: Vec<Vec<f64>> = x
+            .iter()
+            .zip(w)
+            .map(|(&xi, &wi)| (0..=degree).map(|k| wi.sqrt() * ((xi - shift) / scale).powi(k as i32)).collect())
+            .collect();
+        let yw: Vec<f64> = y.iter().zip(w).map(|(&yi, &wi)| wi.sqrt() * yi).collect();
+        let coef = least_squares(&rows, &yw)?;
         Some(Poly { coef, shift, scale })
     }
 
     /// [`Poly::fit`], refitted without the points further than 3σ from the fit (σ from the median
     /// absolute residual, at least `floor`) until none is dropped.
     pub fn fit_trimmed(x: &[f64], y: &[f64], degree: usize, floor: f64) -> Option<Poly> {
+        Poly::fit_weighted_trimmed(x, y, &vec![1.0; x.len()], degree, floor)
+    }
+
+    /// [`Poly::fit_weighted`] with [`Poly::fit_trimmed`]'s trimming, on residuals in units of
+    /// each point's own σ (∝ 1/√w), σ their weighted median: a point the weights already trust
+    /// little is not dropped for a residual its weight allows, and the many points of little
+    /// weight do not set the scale for the few that carry the fit. With equal weights this is
+    /// [`Poly::fit_trimmed`] exactly.
+    pub fn fit_weighted_trimmed(x: &[f64], y: &[f64], w: &[f64], degree: usize, floor: f64) -> Option<Poly> {
         let mut keep: Vec<usize> = (0..x.len()).collect();
-        let fit = |keep: &[usize]| {
-            Poly::fit(
-                &keep.iter().map(|&i| x[i]).collect::<Vec<_>>(),
-                &keep.iter().map(|&i| y[i]).collect::<Vec<_>>(),
-                degree,
-            )
-        };
+        let pick = |keep: &[usize], v: &[f64]| keep.iter().map(|&i| v[i]).collect::<Vec<_>>();
+        let fit = |keep: &[usize]| Poly::fit_weighted(&pick(keep, x), &pick(keep, y), &pick(keep, w), degree);
+        let residual = |p: &Poly, i: usize| (y[i] - p.eval(x[i])).abs() * w[i].sqrt();
         for _ in 0..8 {
             let p = fit(&keep)?;
-            let mut r: Vec<f64> = keep.iter().map(|&i| (y[i] - p.eval(x[i])).abs()).collect();
-            r.sort_by(f64::total_cmp);
-            let limit = (3.0 * 1.4826 * r[r.len() / 2]).max(floor);
-            let next: Vec<usize> = keep.iter().copied().filter(|&i| (y[i] - p.eval(x[i])).abs() <= limit).collect();
+            let mut r: Vec<(f64, f64)> = keep.iter().map(|&i| (residual(&p, i), w[i])).collect();
+            r.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let half = r.iter().map(|e| e.1).sum::<f64>() / 2.0;
+            let mut acc = 0.0;
+            let median = r.iter().find(|e| {
+                acc += e.1;
+                acc > half
+            });
+            let limit = (3.0 * 1.4826 * median.map_or(0.0, |e| e.0)).max(floor);
+            let next: Vec<usize> = keep.iter().copied().filter(|&i| residual(&p, i) <= limit).collect();
             if next.len() == keep.len() || next.len() <= degree + 2 {
                 return Some(p);
             }

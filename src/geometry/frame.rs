@@ -3,6 +3,7 @@
 use super::camera::Rig;
 use super::cloud::{pass_through_flags, radius_filter, radius_filter_gpu, voxel_down_sample_kept, GpuCloud, Voxel};
 use super::depth::DepthImage;
+use super::outline::lower_boundary_weights;
 use super::pose::{poses, Pose};
 use super::registration::{
     class_bit, class_bits, merge_class_into, register, DepthInColor, FLAG_IN_COLOR, FLAG_VALID, HIST_BINS,
@@ -346,7 +347,9 @@ fn solve_inner(
     };
     let cur = current_line_ends(tapped.mask.as_ref().unwrap(), ends, opts.key_step_px)?;
     let new = match opts.line_source {
-        LineSource::Surface => new_line_on_surface(rig, &zmap, depth, sk, &r.trunk_points, &cur, opts),
+        LineSource::Surface => {
+            new_line_on_surface(rig, &zmap, depth, sk, &r.trunk_points, &cur, tapped.outline.as_deref(), opts)
+        }
         LineSource::Cubic | LineSource::Boundary => {
             new_line_in_image(rig, &zmap, depth, sk, &cur, tapped.mask.as_ref().unwrap(), opts)
         }
@@ -388,10 +391,21 @@ fn new_line_on_surface(
     sk: &Skeleton,
     trunk: &[[f64; 3]],
     cur: &CurrentLine,
+    tapped_outline: Option<&[[f64; 2]]>,
     opts: &PoseOptions,
 ) -> Result<NewLine, String> {
-    let line =
-        SurfaceLine::fit(rig, zmap, depth, sk, trunk, &cur.open_boundary, [cur.a[0], cur.b[0]], opts.line_degree)?;
+    let weights = lower_boundary_weights(tapped_outline, &cur.open_boundary);
+    let line = SurfaceLine::fit(
+        rig,
+        zmap,
+        depth,
+        sk,
+        trunk,
+        &cur.open_boundary,
+        &weights,
+        [cur.a[0], cur.b[0]],
+        opts.line_degree,
+    )?;
     let f = color_focal(rig);
     let shift_mm = match opts.shift {
         Shift::Mm(mm) => mm,

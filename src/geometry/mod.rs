@@ -8,6 +8,7 @@
 //! - [`trunk_cloud`]: registration, pass-through and voxels of a frame in one submit;
 //! - [`skeleton`]: PCA axis, slices, circle/conic centres, smoothing spline (fits in [`fit`]);
 //! - [`tapping_line`]: the paper's current/new line in the image, lifted to a 3D curve;
+//! - [`outline`]: how well a labelled mask's lower boundary is known, column by column;
 //! - [`surface_line`]: the same cut as a curve on the trunk (height and radius over the angle);
 //! - [`pose`]: (x, y, z, a, o, n) per cut point;
 //! - [`output`]: poses.json, cloud.ply, overlay.png;
@@ -19,6 +20,7 @@ pub mod cloud;
 pub mod depth;
 pub mod fit;
 pub mod frame;
+pub mod outline;
 pub mod output;
 pub mod pose;
 pub mod registration;

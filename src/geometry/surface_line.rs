@@ -170,9 +170,10 @@ pub struct SurfaceLine {
 }
 
 impl SurfaceLine {
-    /// Fit the current cut through its boundary pixels `boundary` (colour px, from A to B) on
-    /// the trunk of `sk` (whose cloud is `trunk`), its height a polynomial of `degree` in the arc
-    /// length around the trunk; `ends_x` = the colour columns of A and B.
+    /// Fit the current cut through its boundary pixels `boundary` (colour px, from A to B, each
+    /// with its weight in `weights`: [`super::outline`]) on the trunk of `sk` (whose cloud is
+    /// `trunk`), its height a polynomial of `degree` in the arc length around the trunk;
+    /// `ends_x` = the colour columns of A and B.
     #[allow(clippy::too_many_arguments)]
     pub fn fit(
         rig: &Rig,
@@ -181,14 +182,16 @@ impl SurfaceLine {
         sk: &Skeleton,
         trunk: &[[f64; 3]],
         boundary: &[[f64; 2]],
+        weights: &[f64],
         ends_x: [f64; 2],
         degree: usize,
     ) -> Result<SurfaceLine, String> {
         let radius = sk.radius_mm;
         let on_trunk = |p: &[f64; 3]| (norm(sub(*p, sk.at_height(sk.height_of(*p)))) - radius).abs() <= 0.3 * radius;
-        let lifted: Vec<([f64; 2], [f64; 3])> = boundary
+        let lifted: Vec<([f64; 2], [f64; 3], f64)> = boundary
             .iter()
-            .filter_map(|px| lift(rig, zmap, depth, px[0], px[1]).filter(on_trunk).map(|p| (*px, p)))
+            .zip(weights)
+            .filter_map(|(px, &w)| lift(rig, zmap, depth, px[0], px[1]).filter(on_trunk).map(|p| (*px, p, w)))
             .collect();
         if lifted.len() < 8 {
             return Err(format!("only {} points of the current tapping line have depth on the trunk", lifted.len()));
@@ -197,10 +200,12 @@ impl SurfaceLine {
         // the lifted line (circular mean), so no cut wraps around ±π.
         let mid = lifted[lifted.len() / 2].1;
         let mut cyl = Cylinder { origin: sk.at_height(sk.height_of(mid)), axis: sk.axis, basis: sk.basis, theta0: 0.0 };
-        let (s, c) =
-            lifted.iter().map(|(_, p)| cyl.to_cyl(*p).theta).fold((0.0, 0.0), |(s, c), t| (s + t.sin(), c + t.cos()));
+        let (s, c) = lifted
+            .iter()
+            .map(|(_, p, _)| cyl.to_cyl(*p).theta)
+            .fold((0.0, 0.0), |(s, c), t| (s + t.sin(), c + t.cos()));
         cyl.theta0 = s.atan2(c);
-        let first: Vec<Cyl> = lifted.iter().map(|(_, p)| cyl.to_cyl(*p)).collect();
+        let first: Vec<Cyl> = lifted.iter().map(|(_, p, _)| cyl.to_cyl(*p)).collect();
         let span = |f: fn(&Cyl) -> f64| {
             first.iter().map(f).fold((f64::INFINITY, f64::NEG_INFINITY), |(l, u), v| (l.min(v), u.max(v)))
         };
@@ -216,8 +221,8 @@ impl SurfaceLine {
         let surface = Surface::fit(&near, 0.5 * (hlo + hhi))
             .ok_or("the trunk's surface along the tapping line could not be fitted")?;
         // Every boundary pixel moved onto that surface along its colour ray.
-        let on_surface: Vec<Cyl> =
-            lifted.iter().filter_map(|(px, p)| onto_surface(rig, &cyl, &surface, *px, *p)).collect();
+        let (on_surface, w): (Vec<Cyl>, Vec<f64>) =
+            lifted.iter().filter_map(|(px, p, w)| Some((onto_surface(rig, &cyl, &surface, *px, *p)?, *w))).unzip();
         if on_surface.len() < 8 {
             return Err("the current tapping line does not meet the fitted trunk surface".into());
         }
@@ -225,9 +230,9 @@ impl SurfaceLine {
         let (lo, hi) = th.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, u), &t| (l.min(t), u.max(t)));
         let arc = ArcLength::along(&surface, [lo - EXTEND, hi + EXTEND], surface.h0);
         let s: Vec<f64> = th.iter().map(|&t| arc.at(t)).collect();
-        let h = Poly::fit_trimmed(&s, &on_surface.iter().map(|c| c.h).collect::<Vec<_>>(), degree, 0.2)
+        let h = Poly::fit_weighted_trimmed(&s, &on_surface.iter().map(|c| c.h).collect::<Vec<_>>(), &w, degree, 0.2)
             .ok_or("height fit of the tapping line failed")?;
-        let mut zs: Vec<f64> = lifted.iter().map(|(_, p)| rig.depth_to_color.apply(*p)[2]).collect();
+        let mut zs: Vec<f64> = lifted.iter().map(|(_, p, _)| rig.depth_to_color.apply(*p)[2]).collect();
         zs.sort_by(f64::total_cmp);
         let median_depth = zs[zs.len() / 2];
         let mut line = SurfaceLine { cyl, h, arc, surface, theta_ab: [th[0], th[th.len() - 1]], median_depth };
