@@ -261,8 +261,11 @@ impl SharedShape {
     }
 }
 
-/// Rounds of centres and shape in [`FitMethod::Cylinder`].
+/// Rounds of centres and shape in [`FitMethod::Cylinder`], at most.
 const ROUNDS: usize = 4;
+/// A round that moves no slice centre further than this (mm) ends them: a hundredth of the
+/// millimetre the skeleton is judged in.
+const SETTLED_MM: f64 = 0.01;
 
 /// [`FitMethod::Cylinder`]: an elliptic shape shared along the trunk, from the slices' own
 /// ellipses, then in turns every slice's centre with it and, from all points at once, its ratio,
@@ -278,7 +281,8 @@ fn fit_with_shared_shape(
         own.iter().enumerate().filter_map(|(k, f)| f.filter(in_range).map(|f| (height(k), f))).collect();
     let mut shape = SharedShape::of(&first).ok_or("too few slices with an ellipse for the trunk's shape")?;
     let mut fits: Vec<Option<Fit2>> = own.to_vec();
-    for _ in 0..ROUNDS {
+    for round in 0..ROUNDS {
+        let before = fits.clone();
         use rayon::prelude::*;
         fits = buckets
             .par_iter()
@@ -297,6 +301,12 @@ fn fit_with_shared_shape(
         shape.pooled_form(&placed);
         let (hs, rs): (Vec<f64>, Vec<f64>) = placed.iter().map(|(pts, c, h)| (*h, shape.size_around(pts, *c))).unzip();
         shape.radius = Poly::fit_trimmed(&hs, &rs, 1, 0.5).ok_or("too few slices for the trunk's shape")?;
+        // Converged when no centre moved by more than SETTLED_MM in this round (the first round
+        // always runs: it replaces the slices' own ellipses).
+        let moved = fits.iter().zip(&before).filter_map(|(f, b)| Some((f.as_ref()?.center, b.as_ref()?.center)));
+        if round > 0 && moved.map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1])).fold(0.0, f64::max) < SETTLED_MM {
+            break;
+        }
     }
     Ok(fits)
 }
