@@ -212,11 +212,15 @@ impl SurfaceLine {
         let ((tlo, thi), (hlo, hhi)) = (span(|c| c.theta), span(|c| c.h));
         // The trunk around the line: 40 mm above and below it, and the angles it may be
         // extended over.
+        // (The window first: it is cheap and leaves a tenth of the trunk for the skeleton test.)
         let near: Vec<Cyl> = trunk
             .iter()
-            .filter(|p| on_trunk(p))
-            .map(|p| cyl.to_cyl(*p))
-            .filter(|c| c.h >= hlo - 40.0 && c.h <= hhi + 40.0 && c.theta >= tlo - EXTEND && c.theta <= thi + EXTEND)
+            .map(|p| (p, cyl.to_cyl(*p)))
+            .filter(|(_, c)| {
+                c.h >= hlo - 40.0 && c.h <= hhi + 40.0 && c.theta >= tlo - EXTEND && c.theta <= thi + EXTEND
+            })
+            .filter(|(p, _)| on_trunk(p))
+            .map(|(_, c)| c)
             .collect();
         let surface = Surface::fit(&near, 0.5 * (hlo + hhi))
             .ok_or("the trunk's surface along the tapping line could not be fitted")?;
