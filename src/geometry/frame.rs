@@ -345,11 +345,10 @@ fn solve_inner(
         end: end.map(|d| d.box_xyxy),
         masks: [start.and_then(|d| d.mask.as_ref()), end.and_then(|d| d.mask.as_ref())],
     };
-    let cur = current_line_ends(tapped.mask.as_ref().unwrap(), ends, opts.key_step_px)?;
+    let mut cur = current_line_ends(tapped.mask.as_ref().unwrap(), ends, opts.key_step_px)?;
+    cur.open_weights = lower_boundary_weights(tapped.outline.as_deref(), &cur.open_boundary);
     let new = match opts.line_source {
-        LineSource::Surface => {
-            new_line_on_surface(rig, &zmap, depth, sk, &r.trunk_points, &cur, tapped.outline.as_deref(), opts)
-        }
+        LineSource::Surface => new_line_on_surface(rig, &zmap, depth, sk, &r.trunk_points, &cur, opts),
         LineSource::Cubic | LineSource::Boundary => {
             new_line_in_image(rig, &zmap, depth, sk, &cur, tapped.mask.as_ref().unwrap(), opts)
         }
@@ -391,10 +390,8 @@ fn new_line_on_surface(
     sk: &Skeleton,
     trunk: &[[f64; 3]],
     cur: &CurrentLine,
-    tapped_outline: Option<&[[f64; 2]]>,
     opts: &PoseOptions,
 ) -> Result<NewLine, String> {
-    let weights = lower_boundary_weights(tapped_outline, &cur.open_boundary);
     let line = SurfaceLine::fit(
         rig,
         zmap,
@@ -402,7 +399,7 @@ fn new_line_on_surface(
         sk,
         trunk,
         &cur.open_boundary,
-        &weights,
+        &cur.open_weights,
         [cur.a[0], cur.b[0]],
         opts.line_degree,
     )?;

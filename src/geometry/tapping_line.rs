@@ -24,6 +24,10 @@ pub struct CurrentLine {
     /// them (no mark): what [`LineSource::Surface`](super::LineSource) fits.
     #[serde(skip)]
     pub open_boundary: Vec<[f64; 2]>,
+    /// The weight of each `open_boundary` point in the fit: 1 for a mask alone, less between
+    /// the vertices of a label's outline ([`super::outline::lower_boundary_weights`]).
+    #[serde(skip)]
+    pub open_weights: Vec<f64>,
     pub c1: [f64; 2],
     pub c2: [f64; 2],
     pub d1: [f64; 2],
@@ -263,7 +267,24 @@ pub fn current_line_ends(tapped: &Mask, ends: Ends, step_px: u32) -> Result<Curr
     let e2 = mid(d2, c2);
     let a_source = if ends.start.is_some() { "start_area" } else { "tapped_area_mask" };
     let b_source = if ends.end.is_some() { "end_area" } else { "tapped_area_mask" };
-    Ok(CurrentLine { a, b, key_points, open_boundary, c1, c2, d1, d2, e1, e2, q, hidden, a_source, b_source })
+    let open_weights = vec![1.0; open_boundary.len()];
+    Ok(CurrentLine {
+        a,
+        b,
+        key_points,
+        open_boundary,
+        open_weights,
+        c1,
+        c2,
+        d1,
+        d2,
+        e1,
+        e2,
+        q,
+        hidden,
+        a_source,
+        b_source,
+    })
 }
 
 impl CurrentLine {
