@@ -1,29 +1,14 @@
 //! The same seed gives byte-identical files whatever the number of threads; different seeds
 //! give different frames.
-use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use tapvision::synth::{write_dataset, SceneRanges, SynthOptions};
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("tapvision-synth-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
+#[path = "common/dataset_files.rs"]
+mod dataset_files;
+use dataset_files::files;
 
-fn files(root: &Path) -> BTreeMap<String, Vec<u8>> {
-    let mut out = BTreeMap::new();
-    let mut stack = vec![root.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                out.insert(p.strip_prefix(root).unwrap().display().to_string(), std::fs::read(&p).unwrap());
-            }
-        }
-    }
-    out
+fn tmp(name: &str) -> PathBuf {
+    dataset_files::tmp("synth", name)
 }
 
 fn opts(out: PathBuf, seed: u64) -> SynthOptions {

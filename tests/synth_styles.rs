@@ -2,33 +2,19 @@
 //! byte-identical to the output before the families existed; each style set is reproducible from
 //! the seed; each family changes what it should and nothing else.
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use tapvision::geometry::Rig;
 use tapvision::synth::render::{BIT_END, BIT_START, BIT_TAPPED, BIT_TRUNK};
 use tapvision::synth::{
     render_frame, write_dataset, Family, Frame, Lighting, SceneRanges, Style, StyleSet, SynthOptions,
 };
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("tapvision-styles-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
+#[path = "common/dataset_files.rs"]
+mod dataset_files;
+use dataset_files::files;
 
-fn files(root: &Path) -> BTreeMap<String, Vec<u8>> {
-    let mut out = BTreeMap::new();
-    let mut stack = vec![root.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                out.insert(p.strip_prefix(root).unwrap().display().to_string(), std::fs::read(&p).unwrap());
-            }
-        }
-    }
-    out
+fn tmp(name: &str) -> PathBuf {
+    dataset_files::tmp("styles", name)
 }
 
 /// FNV-1a 64 over (name, bytes) of every file but the manifest (which gained a `styles` key).

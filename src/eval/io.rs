@@ -66,11 +66,14 @@ pub fn parse_detections(bytes: &[u8]) -> Result<((u32, u32), Vec<Detection>)> {
             if o.len() < 3 {
                 return Err(Error::input(format!("detection {i}: an outline needs ≥ 3 points, got {}", o.len())));
             }
-            let limit = 1000.0 * w.max(h) as f64;
-            if let Some(v) = o.iter().flatten().find(|v| !v.is_finite() || v.abs() > limit) {
-                return Err(Error::input(format!(
-                    "detection {i}: outline coordinate {v} is not a pixel position of a {w}x{h} image"
-                )));
+            // The label reader's bound on coordinates (normalised there), in this image's pixels.
+            let size = w.max(h) as f64;
+            let coords = crate::detect::labels::COORDINATES;
+            let range = coords.start() * size..=coords.end() * size;
+            if let Some((v, m)) =
+                o.iter().flatten().find_map(|&v| crate::check::range_message(v, &range).map(|m| (v, m)))
+            {
+                return Err(Error::input(format!("detection {i}: outline coordinate {v} {m} (pixels)")));
             }
         }
         let mask = match d.mask {
