@@ -2,7 +2,9 @@
 //! (the truth renderer of the tests), the GPU stages fused into one submit against stage by stage
 //! in turns (same run), with each per-slice fit; and the radius filter on the frame's voxelised
 //! trunk cloud both ways (grid vs GPU brute force). Median of `GEOMETRY_BENCH_RUNS`
-//! (default 7) runs after one warm-up (pipeline compilation, buffers).
+//! (default 7) runs after one warm-up (pipeline compilation, buffers). `GEOMETRY_BENCH_FITS`
+//! (e.g. `cylinder,circle`) times only those fits, `GEOMETRY_BENCH_RADIUS=0` skips the radius
+//! filter comparison (for profiling one path).
 //!
 //!     cargo bench --bench geometry
 #[path = "../tests/geometry_scene/mod.rs"]
@@ -27,7 +29,12 @@ fn main() {
     scene.rig = Rig::kinect_v2();
     let frame = scene.render();
     let size = (scene.rig.color.width, scene.rig.color.height);
-    for fit in [FitMethod::Cylinder, FitMethod::Ellipse, FitMethod::Circle, FitMethod::Geometric, FitMethod::Conic] {
+    let only = std::env::var("GEOMETRY_BENCH_FITS").ok();
+    let fits = [FitMethod::Cylinder, FitMethod::Ellipse, FitMethod::Circle, FitMethod::Geometric, FitMethod::Conic];
+    let wanted = |fit: &FitMethod| {
+        only.as_deref().is_none_or(|o| o.split(',').any(|n| n.trim().eq_ignore_ascii_case(&format!("{fit:?}"))))
+    };
+    for fit in fits.into_iter().filter(wanted) {
         let paths = [GpuStages::Staged, GpuStages::Fused];
         let mut solver = FrameSolver::default();
         let opts = |stages| PoseOptions {
@@ -57,6 +64,9 @@ fn main() {
                 line.join(", ")
             );
         }
+    }
+    if std::env::var("GEOMETRY_BENCH_RADIUS").is_ok_and(|v| v == "0") {
+        return;
     }
     // Radius filter both ways on the voxelised (unfiltered) trunk cloud of this frame.
     // Keep everything: the cloud the filter sees in the pipeline.

@@ -48,18 +48,21 @@ impl Mask {
 
     /// Tight box [x1, y1, x2, y2] of the set pixels (pixel edges), None when empty.
     pub fn bbox(&self) -> Option<[f32; 4]> {
-        let (mut x1, mut y1, mut x2, mut y2) = (u32::MAX, u32::MAX, 0, 0);
-        for y in 0..self.height {
-            for x in 0..self.width {
-                if self.data[self.index(x, y)] != 0 {
-                    x1 = x1.min(x);
-                    y1 = y1.min(y);
-                    x2 = x2.max(x + 1);
-                    y2 = y2.max(y + 1);
-                }
-            }
+        let (mut x1, mut y1, mut x2, mut y2) = (usize::MAX, usize::MAX, 0, 0);
+        if self.width == 0 {
+            return None;
         }
-        (x1 != u32::MAX).then_some([x1 as f32, y1 as f32, x2 as f32, y2 as f32])
+        for (y, row) in self.data.chunks_exact(self.width as usize).enumerate() {
+            // Rows are scanned eight bytes at a time: most of a frame's rows hold no pixel of
+            // the mask, and a byte-by-byte scan of a 1920×1080 mask took a millisecond or two.
+            let Some(first) = first_set(row) else { continue };
+            let last = last_set(row).unwrap_or(first);
+            x1 = x1.min(first);
+            x2 = x2.max(last + 1);
+            y1 = y1.min(y);
+            y2 = y + 1;
+        }
+        (x1 != usize::MAX).then_some([x1 as f32, y1 as f32, x2 as f32, y2 as f32])
     }
 
     pub fn to_rle(&self) -> Rle {
@@ -135,4 +138,65 @@ pub struct Detection {
     /// values are pixel centres): labels only, None for the network's masks. Its vertices are
     /// measured boundary points, its edges interpolation (geometry::outline).
     pub outline: Option<Vec<[f64; 2]>>,
+}
+
+/// Index of the first nonzero byte, comparing eight at a time.
+fn first_set(row: &[u8]) -> Option<usize> {
+    let words = row.chunks_exact(8);
+    let tail = words.remainder().len();
+    for (k, w) in words.enumerate() {
+        if u64::from_ne_bytes(w.try_into().unwrap()) != 0 {
+            return w.iter().position(|&v| v != 0).map(|i| k * 8 + i);
+        }
+    }
+    row[row.len() - tail..].iter().position(|&v| v != 0).map(|i| row.len() - tail + i)
+}
+
+/// Index of the last nonzero byte, comparing eight at a time.
+fn last_set(row: &[u8]) -> Option<usize> {
+    let words = row.rchunks_exact(8);
+    let head = words.remainder().len();
+    for (k, w) in words.enumerate() {
+        if u64::from_ne_bytes(w.try_into().unwrap()) != 0 {
+            let start = row.len() - (k + 1) * 8;
+            return w.iter().rposition(|&v| v != 0).map(|i| start + i);
+        }
+    }
+    row[..head].iter().rposition(|&v| v != 0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Mask;
+    use proptest::prelude::*;
+
+    /// The box by the definition: every pixel looked at.
+    fn bbox_by_pixels(m: &Mask) -> Option<[f32; 4]> {
+        let set: Vec<(u32, u32)> =
+            (0..m.height).flat_map(|y| (0..m.width).map(move |x| (x, y))).filter(|&(x, y)| m.get(x, y)).collect();
+        let (xs, ys): (Vec<u32>, Vec<u32>) = set.iter().copied().unzip();
+        Some([
+            *xs.iter().min()? as f32,
+            *ys.iter().min()? as f32,
+            (xs.iter().max()? + 1) as f32,
+            (ys.iter().max()? + 1) as f32,
+        ])
+    }
+
+    proptest! {
+        #[test]
+        fn bbox_matches_a_pixel_by_pixel_scan(
+            width in 1u32..40,
+            height in 1u32..8,
+            set in proptest::collection::vec((0u32..40, 0u32..8), 0..5),
+        ) {
+            let mut m = Mask::new(width, height);
+            for (x, y) in set {
+                if x < width && y < height {
+                    m.data[(y * width + x) as usize] = 1;
+                }
+            }
+            prop_assert_eq!(m.bbox(), bbox_by_pixels(&m));
+        }
+    }
 }

@@ -217,17 +217,19 @@ pub fn radius_filter(pts: &[[f64; 3]], radius: f64, min_others: usize) -> Vec<us
         .par_iter()
         .flat_map_iter(|&(c, start, end)| {
             // The points of the cells (c.x+dx, c.y+dy, c.z-1..=c.z+1): one contiguous range each.
+            // The point's own column first, then the edge neighbours, then the corners: most
+            // points reach `min_others` inside their own column and stop scanning there.
+            const COLUMNS: [(i64, i64); 9] =
+                [(0, 0), (-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1)];
             let mut ranges = [(0usize, 0usize); 9];
             let mut n = 0;
-            for dx in -1..=1 {
-                for dy in -1..=1 {
-                    let (x, y) = (c[0] + dx, c[1] + dy);
-                    let lo = order.partition_point(|(q, _)| (q[0], q[1], q[2]) < (x, y, c[2] - 1));
-                    let hi = order.partition_point(|(q, _)| (q[0], q[1], q[2]) <= (x, y, c[2] + 1));
-                    if lo < hi {
-                        ranges[n] = (lo, hi);
-                        n += 1;
-                    }
+            for (dx, dy) in COLUMNS {
+                let (x, y) = (c[0] + dx, c[1] + dy);
+                let lo = order.partition_point(|(q, _)| (q[0], q[1], q[2]) < (x, y, c[2] - 1));
+                let hi = order.partition_point(|(q, _)| (q[0], q[1], q[2]) <= (x, y, c[2] + 1));
+                if lo < hi {
+                    ranges[n] = (lo, hi);
+                    n += 1;
                 }
             }
             let (order, ranges) = (&order, ranges);

@@ -190,33 +190,49 @@ fn circle_rms(pts: &[[f64; 2]], c: [f64; 2], r: f64) -> f64 {
     (pts.iter().map(|p| ((p[0] - c[0]).hypot(p[1] - c[1]) - r).powi(2)).sum::<f64>() / pts.len() as f64).sqrt()
 }
 
-/// Levenberg–Marquardt for a small least-squares problem. `residuals(x, jac)` returns the
-/// residuals at `x` and, when asked, one Jacobian row per residual; `valid(x)` rejects steps that
-/// leave the model's domain. Stops when a step no longer lowers the cost by a relative 1e-14 or
-/// after `max_iter` accepted steps. Returns the parameters and the sum of squared residuals.
+/// The normal equations JᵀJ·δ = −Jᵀr of a least-squares problem with at most five parameters,
+/// accumulated one residual at a time (no Jacobian is stored).
+struct Normal {
+    n: usize,
+    jtj: [f64; 25],
+    jtr: [f64; 5],
+}
+
+impl Normal {
+    fn new(n: usize) -> Normal {
+        debug_assert!(n <= 5);
+        Normal { n, jtj: [0.0; 25], jtr: [0.0; 5] }
+    }
+
+    /// One residual `r` and its Jacobian row (the first `n` entries are used).
+    fn add(&mut self, row: &[f64], r: f64) {
+        let n = self.n;
+        for a in 0..n {
+            self.jtr[a] -= row[a] * r;
+            for b in 0..n {
+                self.jtj[a * n + b] += row[a] * row[b];
+            }
+        }
+    }
+}
+
+/// Levenberg–Marquardt for a small least-squares problem. `cost(x, normal)` returns the sum of
+/// squared residuals at `x` and, when given `normal`, adds each residual and its Jacobian row to
+/// it; `valid(x)` rejects steps that leave the model's domain. Stops when a step no longer lowers
+/// the cost by a relative 1e-14 or after `max_iter` accepted steps. Returns the parameters and
+/// the sum of squared residuals.
 fn levenberg_marquardt(
     mut x: Vec<f64>,
-    residuals: impl Fn(&[f64], Option<&mut Vec<Vec<f64>>>) -> Vec<f64>,
+    cost_of: impl Fn(&[f64], Option<&mut Normal>) -> f64,
     valid: impl Fn(&[f64]) -> bool,
     max_iter: usize,
 ) -> (Vec<f64>, f64) {
     let n = x.len();
-    let sq = |r: &[f64]| r.iter().map(|v| v * v).sum::<f64>();
-    let mut jac = Vec::new();
-    let mut res = residuals(&x, Some(&mut jac));
-    let mut cost = sq(&res);
+    let mut normal = Normal::new(n);
+    let mut cost = cost_of(&x, Some(&mut normal));
     let mut lambda = 1e-3;
     for _ in 0..max_iter {
-        let mut jtj = vec![0.0; n * n];
-        let mut jtr = vec![0.0; n];
-        for (row, r) in jac.iter().zip(&res) {
-            for a in 0..n {
-                jtr[a] -= row[a] * r;
-                for b in 0..n {
-                    jtj[a * n + b] += row[a] * row[b];
-                }
-            }
-        }
+        let (jtj, jtr) = (normal.jtj[..n * n].to_vec(), normal.jtr[..n].to_vec());
         let mut improved = false;
         for _ in 0..10 {
             let mut m = jtj.clone();
@@ -229,12 +245,13 @@ fn levenberg_marquardt(
                 lambda *= 10.0;
                 continue;
             }
-            let ncost = sq(&residuals(&nx, None));
+            // The trial point's normal equations come with its cost: most steps are accepted,
+            // and one pass over the residuals then serves both.
+            let mut trial = Normal::new(n);
+            let ncost = cost_of(&nx, Some(&mut trial));
             if ncost < cost {
                 improved = cost - ncost > 1e-14 * cost;
-                x = nx;
-                cost = ncost;
-                res = residuals(&x, Some(&mut jac));
+                (x, cost, normal) = (nx, ncost, trial);
                 lambda = (lambda * 0.3).max(1e-12);
                 break;
             }
@@ -250,26 +267,20 @@ fn levenberg_marquardt(
 /// Geometric (orthogonal-distance) circle fit by Levenberg–Marquardt, seeded by Taubin.
 pub fn circle_geometric(pts: &[[f64; 2]]) -> Option<Fit2> {
     let seed = circle_taubin(pts)?;
-    let residuals = |v: &[f64], jac: Option<&mut Vec<Vec<f64>>>| {
+    let cost_of = |v: &[f64], mut normal: Option<&mut Normal>| {
         let (cx, cy, r) = (v[0], v[1], v[2]);
-        let mut rows = Vec::new();
-        let out = pts
-            .iter()
-            .map(|p| {
-                let (dx, dy) = (p[0] - cx, p[1] - cy);
-                let d = dx.hypot(dy).max(1e-12);
-                if jac.is_some() {
-                    rows.push(vec![-dx / d, -dy / d, -1.0]);
-                }
-                d - r
-            })
-            .collect();
-        if let Some(j) = jac {
-            *j = rows;
+        let mut cost = 0.0;
+        for p in pts {
+            let (dx, dy) = (p[0] - cx, p[1] - cy);
+            let d = (dx * dx + dy * dy).sqrt().max(1e-12);
+            if let Some(nm) = normal.as_deref_mut() {
+                nm.add(&[-dx / d, -dy / d, -1.0], d - r);
+            }
+            cost += (d - r) * (d - r);
         }
-        out
+        cost
     };
-    let (v, cost) = levenberg_marquardt(vec![seed.center[0], seed.center[1], seed.radius], residuals, |_| true, 50);
+    let (v, cost) = levenberg_marquardt(vec![seed.center[0], seed.center[1], seed.radius], cost_of, |_| true, 50);
     let (c, r) = ([v[0], v[1]], v[2]);
     Some(Fit2 { center: c, radius: r, axes: [r, r], major_dir: [1.0, 0.0], rms: (cost / pts.len() as f64).sqrt() })
 }
@@ -347,26 +358,25 @@ fn conic_ellipse(k: [f64; 5], m: [f64; 2], s: f64, rms: f64) -> Option<Fit2> {
 
 /// Sampson residuals F/|∇F| of the conic `k` (the paper's form, x² coefficient 1) at normalised
 /// points, and, when asked, their Jacobian rows.
-fn sampson(k: &[f64], pts: &[[f64; 2]], jac: Option<&mut Vec<Vec<f64>>>) -> Vec<f64> {
+fn sampson(k: &[f64], pts: &[[f64; 2]], mut normal: Option<&mut Normal>) -> f64 {
     let (a, b, c, d, e) = (k[0], k[1], k[2], k[3], k[4]);
-    let mut out = Vec::with_capacity(pts.len());
-    let mut rows = Vec::new();
+    let mut cost = 0.0;
     for &[x, y] in pts {
         let f = x * x + a * x * y + b * y * y + c * x + d * y + e;
         let (fx, fy) = (2.0 * x + a * y + c, a * x + 2.0 * b * y + d);
-        let g = fx.hypot(fy).max(1e-12);
-        out.push(f / g);
-        if jac.is_some() {
+        // √(x² + y²), not hypot: the values are far from overflow, and libm's hypot was the
+        // inner loops' largest single cost.
+        let g = (fx * fx + fy * fy).sqrt().max(1e-12);
+        if let Some(nm) = normal.as_deref_mut() {
             let df = [x * y, y * y, x, y, 1.0];
             let dfx = [y, 0.0, 1.0, 0.0, 0.0];
             let dfy = [x, 2.0 * y, 0.0, 1.0, 0.0];
-            rows.push((0..5).map(|j| (df[j] * g - f * (fx * dfx[j] + fy * dfy[j]) / g) / (g * g)).collect());
+            let row: [f64; 5] = std::array::from_fn(|j| (df[j] * g - f * (fx * dfx[j] + fy * dfy[j]) / g) / (g * g));
+            nm.add(&row, f / g);
         }
+        cost += (f / g) * (f / g);
     }
-    if let Some(j) = jac {
-        *j = rows;
-    }
-    out
+    cost
 }
 
 /// The paper's conic refined to minimise the Sampson distance F/|∇F| (a first-order orthogonal
@@ -392,7 +402,7 @@ pub fn ellipse_sampson(pts: &[[f64; 2]]) -> Option<Fit2> {
             [0.0, 1.0, -2.0 * cx, -2.0 * cy, cx * cx + cy * cy - r * r]
         }
     };
-    let (k, cost) = levenberg_marquardt(k.to_vec(), |k, jac| sampson(k, &q, jac), is_ellipse, 50);
+    let (k, cost) = levenberg_marquardt(k.to_vec(), |k, normal| sampson(k, &q, normal), is_ellipse, 50);
     conic_ellipse([k[0], k[1], k[2], k[3], k[4]], m, s, (cost / q.len() as f64).sqrt() * s)
 }
 
@@ -414,21 +424,27 @@ pub fn ellipse_centre(pts: &[[f64; 2]], axes: [f64; 2], major_dir: [f64; 2], see
         let (dx, dy) = (p[0] - c[0], p[1] - c[1]);
         let (gx, gy) = (m[0] * dx + m[1] * dy, m[1] * dx + m[2] * dy);
         let f = dx * gx + dy * gy - 1.0;
-        let g = 2.0 * gx.hypot(gy).max(1e-12);
+        let g = 2.0 * (gx * gx + gy * gy).sqrt().max(1e-12);
         let (hx, hy) = (m[0] * gx + m[1] * gy, m[1] * gx + m[2] * gy);
         let d = [(-2.0 * gx * g + f * 4.0 * hx / g) / (g * g), (-2.0 * gy * g + f * 4.0 * hy / g) / (g * g)];
         (f / g, d)
     };
-    let cost = |c: [f64; 2]| pts.iter().map(|p| residual(p, c).0.powi(2)).sum::<f64>();
-    // Levenberg–Marquardt on the two centre coordinates, normal equations accumulated in place.
-    let (mut c, mut e, mut lambda) = (seed, cost(seed), 1e-3);
-    for _ in 0..50 {
-        let (mut a, mut g) = ([0.0; 3], [0.0; 2]);
+    // The cost at c and its normal equations (JᵀJ as [a00, a01, a11], −Jᵀr) in one pass.
+    let evaluate = |c: [f64; 2]| {
+        let (mut e, mut a, mut g) = (0.0, [0.0; 3], [0.0; 2]);
         for p in pts {
             let (r, d) = residual(p, c);
+            e += r * r;
             a = [a[0] + d[0] * d[0], a[1] + d[0] * d[1], a[2] + d[1] * d[1]];
             g = [g[0] - d[0] * r, g[1] - d[1] * r];
         }
+        (e, a, g)
+    };
+    // Levenberg–Marquardt on the two centre coordinates; a trial point's normal equations are
+    // kept for the next step when it is accepted (most are).
+    let (mut c, mut lambda) = (seed, 1e-3);
+    let (mut e, mut a, mut g) = evaluate(seed);
+    for _ in 0..50 {
         let mut improved = false;
         for _ in 0..10 {
             let (a0, a2) = (a[0] * (1.0 + lambda), a[2] * (1.0 + lambda));
@@ -437,10 +453,10 @@ pub fn ellipse_centre(pts: &[[f64; 2]], axes: [f64; 2], major_dir: [f64; 2], see
                 break;
             }
             let next = [c[0] + (a2 * g[0] - a[1] * g[1]) / det, c[1] + (a0 * g[1] - a[1] * g[0]) / det];
-            let ne = cost(next);
+            let (ne, na, ng) = evaluate(next);
             if ne < e {
                 improved = e - ne > 1e-14 * e;
-                (c, e, lambda) = (next, ne, (lambda * 0.3).max(1e-12));
+                (c, e, a, g, lambda) = (next, ne, na, ng, (lambda * 0.3).max(1e-12));
                 break;
             }
             lambda *= 10.0;
@@ -537,6 +553,65 @@ impl Poly {
     }
 }
 
+/// Cholesky factor L (A = L·Lᵀ) of a symmetric positive definite pentadiagonal matrix, kept as
+/// its three bands: l[k][j] = L[j + k][j]. O(m) to factor and to solve, where the dense solve
+/// was O(m³) per right-hand side.
+struct BandCholesky {
+    l: [Vec<f64>; 3],
+}
+
+impl BandCholesky {
+    /// From the bands a[k][j] = A[j][j + k]; None when A is not positive definite.
+    fn new(a: &[Vec<f64>; 3]) -> Option<BandCholesky> {
+        let m = a[0].len();
+        let mut l = [vec![0.0; m], vec![0.0; m], vec![0.0; m]];
+        for j in 0..m {
+            let left1 = if j >= 1 { l[1][j - 1] } else { 0.0 };
+            let left2 = if j >= 2 { l[2][j - 2] } else { 0.0 };
+            let pivot = a[0][j] - left1 * left1 - left2 * left2;
+            if !(pivot > 0.0) {
+                return None;
+            }
+            l[0][j] = pivot.sqrt();
+            if j + 1 < m {
+                // L[j+1][j] = (A[j+1][j] − L[j+1][j−1]·L[j][j−1]) / L[j][j]
+                let across = if j >= 1 { l[2][j - 1] * left1 } else { 0.0 };
+                l[1][j] = (a[1][j] - across) / l[0][j];
+            }
+            if j + 2 < m {
+                l[2][j] = a[2][j] / l[0][j];
+            }
+        }
+        Some(BandCholesky { l })
+    }
+
+    fn solve(&self, mut b: Vec<f64>) -> Vec<f64> {
+        let [l0, l1, l2] = &self.l;
+        let m = b.len();
+        for j in 0..m {
+            let mut v = b[j];
+            if j >= 1 {
+                v -= l1[j - 1] * b[j - 1];
+            }
+            if j >= 2 {
+                v -= l2[j - 2] * b[j - 2];
+            }
+            b[j] = v / l0[j];
+        }
+        for j in (0..m).rev() {
+            let mut v = b[j];
+            if j + 1 < m {
+                v -= l1[j] * b[j + 1];
+            }
+            if j + 2 < m {
+                v -= l2[j] * b[j + 2];
+            }
+            b[j] = v / l0[j];
+        }
+        b
+    }
+}
+
 /// A natural cubic smoothing spline f minimising Σ (y_i − f(x_i))² + λ ∫ f''² (Reinsch), for
 /// several value columns sharing the knots x (strictly increasing) and λ.
 #[derive(Clone, Debug, PartialEq)]
@@ -570,25 +645,25 @@ impl SmoothingSpline {
                 0.0
             }
         };
-        let mut a = vec![0.0; m * m];
+        // A = R + λ·QᵀQ is symmetric, positive definite and pentadiagonal: its bands
+        // band[k][j] = A[j][j + k], factored once for all columns.
+        let mut band = [vec![0.0; m], vec![0.0; m], vec![0.0; m]];
         for j in 0..m {
-            a[j * m + j] = (d[j] + d[j + 1]) / 3.0;
+            band[0][j] = (d[j] + d[j + 1]) / 3.0;
             if j + 1 < m {
-                a[j * m + j + 1] = d[j + 1] / 6.0;
-                a[(j + 1) * m + j] = d[j + 1] / 6.0;
+                band[1][j] = d[j + 1] / 6.0;
+            }
+            for k in j..(j + 3).min(m) {
+                let s: f64 = (k..(j + 3).min(n)).map(|i| q(i, j) * q(i, k)).sum();
+                band[k - j][j] += lambda * s;
             }
         }
-        for j in 0..m {
-            for k in j.saturating_sub(2)..(j + 3).min(m) {
-                let s: f64 = (j..(j + 3).min(n)).map(|i| q(i, j) * q(i, k)).sum();
-                a[j * m + k] += lambda * s;
-            }
-        }
+        let chol = BandCholesky::new(&band)?;
         let mut g = Vec::new();
         let mut gamma = Vec::new();
         for y in ys {
             let rhs: Vec<f64> = (0..m).map(|j| (j..j + 3).map(|i| q(i, j) * y[i]).sum()).collect();
-            let gm = solve(a.clone(), rhs)?;
+            let gm = chol.solve(rhs);
             let gi: Vec<f64> = (0..n)
                 .map(|i| y[i] - lambda * (i.saturating_sub(2)..=i.min(m - 1)).map(|j| q(i, j) * gm[j]).sum::<f64>())
                 .collect();
