@@ -342,10 +342,15 @@ fn default_skeleton_holds_on_full_and_partial_arcs() {
             eprintln!("{tag}");
             // The default is never worse than the other ellipse models (per slice, algebraic),
             // holds within 3.5 mm from 150° of arc up, and within 10 mm at 120°, where a circle
-            // is 33 mm off on the elliptic trunk (the round one is the circle's best case).
+            // is 33 mm off on the elliptic trunk; on the round trunk it holds within 1 mm over
+            // every arc, as the geometric circle does (the shape it keeps when the ellipse's
+            // extra parameters do not pay).
             let (cyl, ell, conic) = (stats[0].1, stats[1].1, stats[3].1);
             assert!(cyl <= ell + 0.2 && cyl <= conic + 0.2, "{tag}");
             assert!(cyl < if arc_deg >= 150.0 { 3.5 } else { 10.0 }, "{tag}");
+            if az == ax {
+                assert!(cyl < 1.0 && stats[0].0.abs() < 0.5, "{tag}");
+            }
             if az < ax && arc_deg < 360.0 {
                 assert!(stats[2].1 > 3.0 * cyl, "{tag}");
             }

@@ -406,69 +406,6 @@ pub fn ellipse_sampson(pts: &[[f64; 2]]) -> Option<Fit2> {
     conic_ellipse([k[0], k[1], k[2], k[3], k[4]], m, s, (cost / q.len() as f64).sqrt() * s)
 }
 
-/// The centre of an ellipse of known shape (semi-axes `axes` = (major, minor), major axis along
-/// the unit `major_dir`) through `pts`: Levenberg–Marquardt on the Sampson distance
-/// F/|∇F| with F = (p − c)ᵀ M (p − c) − 1, only c free, from `seed`. Two parameters, so it
-/// stays determined on the short arcs where a free ellipse (five) is not.
-pub fn ellipse_centre(pts: &[[f64; 2]], axes: [f64; 2], major_dir: [f64; 2], seed: [f64; 2]) -> Option<Fit2> {
-    if pts.len() < 3 || !(axes[1] > 0.0 && axes[0] >= axes[1]) {
-        return None;
-    }
-    let [u0, u1] = major_dir;
-    let (ia, ib) = (1.0 / (axes[0] * axes[0]), 1.0 / (axes[1] * axes[1]));
-    // M = R diag(1/a², 1/b²) Rᵀ with R's columns the major and minor directions.
-    let m = [ia * u0 * u0 + ib * u1 * u1, (ia - ib) * u0 * u1, ia * u1 * u1 + ib * u0 * u0];
-    // Sampson residual F/|∇F| at p for centre c, and its gradient in c: ∂F/∂c = −2Md and
-    // ∂|∇F|/∂c = −4·M(Md)/|∇F|, so ∂(F/|∇F|)/∂c = (−2Md·|∇F| − F·∂|∇F|/∂c)/|∇F|².
-    let residual = |p: &[f64; 2], c: [f64; 2]| {
-        let (dx, dy) = (p[0] - c[0], p[1] - c[1]);
-        let (gx, gy) = (m[0] * dx + m[1] * dy, m[1] * dx + m[2] * dy);
-        let f = dx * gx + dy * gy - 1.0;
-        let g = 2.0 * (gx * gx + gy * gy).sqrt().max(1e-12);
-        let (hx, hy) = (m[0] * gx + m[1] * gy, m[1] * gx + m[2] * gy);
-        let d = [(-2.0 * gx * g + f * 4.0 * hx / g) / (g * g), (-2.0 * gy * g + f * 4.0 * hy / g) / (g * g)];
-        (f / g, d)
-    };
-    // The cost at c and its normal equations (JᵀJ as [a00, a01, a11], −Jᵀr) in one pass.
-    let evaluate = |c: [f64; 2]| {
-        let (mut e, mut a, mut g) = (0.0, [0.0; 3], [0.0; 2]);
-        for p in pts {
-            let (r, d) = residual(p, c);
-            e += r * r;
-            a = [a[0] + d[0] * d[0], a[1] + d[0] * d[1], a[2] + d[1] * d[1]];
-            g = [g[0] - d[0] * r, g[1] - d[1] * r];
-        }
-        (e, a, g)
-    };
-    // Levenberg–Marquardt on the two centre coordinates; a trial point's normal equations are
-    // kept for the next step when it is accepted (most are).
-    let (mut c, mut lambda) = (seed, 1e-3);
-    let (mut e, mut a, mut g) = evaluate(seed);
-    for _ in 0..50 {
-        let mut improved = false;
-        for _ in 0..10 {
-            let (a0, a2) = (a[0] * (1.0 + lambda), a[2] * (1.0 + lambda));
-            let det = a0 * a2 - a[1] * a[1];
-            if !(det.abs() > 1e-300) {
-                break;
-            }
-            let next = [c[0] + (a2 * g[0] - a[1] * g[1]) / det, c[1] + (a0 * g[1] - a[1] * g[0]) / det];
-            let (ne, na, ng) = evaluate(next);
-            if ne < e {
-                improved = e - ne > 1e-14 * e;
-                (c, e, a, g, lambda) = (next, ne, na, ng, (lambda * 0.3).max(1e-12));
-                break;
-            }
-            lambda *= 10.0;
-        }
-        if !improved {
-            break;
-        }
-    }
-    let f = Fit2 { center: c, radius: (axes[0] * axes[1]).sqrt(), axes, major_dir, rms: (e / pts.len() as f64).sqrt() };
-    f.center.iter().all(|v| v.is_finite()).then_some(f)
-}
-
 /// A least-squares polynomial y = Σ c_k t^k on the normalised abscissa t = (x − shift)/scale
 /// (numpy's Polynomial.fit domain mapping to [−1, 1]).
 #[derive(Clone, Debug, PartialEq)]

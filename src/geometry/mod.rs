@@ -6,7 +6,8 @@
 //! - [`registration`]: depth → colour on the GPU, instance-mask class bits, depth-in-colour map;
 //! - [`cloud`]: pass-through and voxel down-sampling on the GPU, radius outlier filter;
 //! - [`trunk_cloud`]: registration, pass-through and voxels of a frame in one submit;
-//! - [`skeleton`]: PCA axis, slices, circle/conic centres, smoothing spline (fits in [`fit`]);
+//! - [`skeleton`]: PCA axis, slices, circle/conic centres, smoothing spline (fits in [`fit`],
+//!   the trunk's shared section shape in [`trunk_shape`]);
 //! - [`tapping_line`]: the paper's current/new line in the image, lifted to a 3D curve;
 //! - [`outline`]: how well a labelled mask's lower boundary is known, column by column;
 //! - [`surface_line`]: the same cut as a curve on the trunk (height and radius over the angle);
@@ -29,6 +30,7 @@ pub mod skeleton;
 pub mod surface_line;
 pub mod tapping_line;
 pub mod trunk_cloud;
+pub(crate) mod trunk_shape;
 
 pub use camera::{DepthIntrinsics, Distortion, Extrinsics, Intrinsics, Rig};
 pub use depth::DepthImage;

@@ -1,10 +1,11 @@
 //! Trunk skeleton (docs/design.md §5 step 3): PCA axis, slices perpendicular to it, one centre per slice
-//! (the paper's conic, a Taubin circle, or a geometric circle seeded by Taubin), then a cubic
-//! smoothing spline of the centres over height = the skeleton GF.
+//! (a section shape shared along the trunk, the paper's conic and its Sampson refinement, a
+//! Taubin circle, or a geometric circle seeded by Taubin), then a cubic smoothing spline of the
+//! centres over height = the skeleton GF.
 use super::fit::{
-    circle_geometric, circle_taubin, conic_paper, ellipse_centre, ellipse_sampson, solve, sym_eigen3, Fit2, Poly,
-    SmoothingSpline,
+    circle_geometric, circle_taubin, conic_paper, ellipse_sampson, sym_eigen3, Fit2, Poly, SmoothingSpline,
 };
+use super::trunk_shape;
 
 /// Per-slice centre model.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
@@ -19,15 +20,13 @@ pub enum FitMethod {
     /// The paper's conic refined to the Sampson (first-order geometric) distance: the same
     /// ellipse model without the algebraic fit's pull away from the camera on a partial arc.
     Ellipse,
-    /// The Sampson ellipse's shape shared along the trunk (mean radius linear in height, one
-    /// axis ratio, one major-axis direction, from all slices' ellipses), then each slice's centre
-    /// fitted with that shape: two free parameters per slice instead of five, so the centres
-    /// hold on the short, noisy arcs a depth camera sees.
+    /// One section shape shared along the trunk — mean radius linear in height, and for an
+    /// elliptic shape one axis ratio and one major-axis direction — fitted jointly with every
+    /// slice's centre to all points (Sampson distance); round unless the ellipse lowers the
+    /// residual by more than its two extra parameters are worth. Two free parameters per slice
+    /// instead of five, so the centres hold on the short, noisy arcs a depth camera sees.
     Cylinder,
 }
-
-/// One slice's points (in its plane), its fitted centre and the shape's radius there.
-type PlacedSlice<'a> = (&'a [[f64; 2]], [f64; 2], f64);
 
 #[derive(Clone, Debug)]
 pub struct SkeletonOptions {
@@ -50,8 +49,8 @@ impl Default for SkeletonOptions {
             slice_mm: 20.0,
             min_points: 20,
             radius_range: [30.0, 400.0],
-            // The Sampson ellipse's shape shared along the trunk, each slice's centre fitted
-            // with it: the free per-slice ellipse wobbles by 1-5 mm in depth from slice to slice
+            // One section shape shared along the trunk, each slice's centre fitted with it: the
+            // free per-slice ellipse wobbles by 1-5 mm in depth from slice to slice
             // on the half arc a ToF camera sees, which turns a by up to 1.5°; see
             // docs/geometry.md for the measurements.
             fit: FitMethod::Cylinder,
@@ -198,115 +197,92 @@ impl SharedShape {
         let phi = 0.5 * s2.atan2(c2);
         Some(SharedShape { radius, ratio: ratios[ratios.len() / 2], major_dir: [phi.cos(), phi.sin()] })
     }
-
-    /// The slice's centre with this shape at height `h`, from `seed`; None when it would move
-    /// the centre by more than a third of the radius (a fit that ran away).
-    fn fit_centre(&self, pts: &[[f64; 2]], h: f64, seed: [f64; 2]) -> Option<Fit2> {
-        let r = self.radius.eval(h);
-        let q = self.ratio.sqrt();
-        let f = ellipse_centre(pts, [r / q, r * q], self.major_dir, seed)?;
-        ((f.center[0] - seed[0]).hypot(f.center[1] - seed[1]) < r / 3.0).then_some(f)
-    }
-
-    /// The axis ratio and major direction from all slices' points at once, each slice centred
-    /// on its fitted centre and scaled by the shape's radius there: the quadratic form Q with
-    /// dᵀ·Q·d ≈ 1 by linear least squares over every point (pooled, so the slices' short arcs
-    /// do not leave it undetermined as they leave each slice's own ellipse).
-    fn pooled_form(&mut self, slices: &[PlacedSlice]) {
-        // Normal equations of the rows [x², 2xy, y²] · q = 1, accumulated point by point.
-        let (mut ata, mut atb) = (vec![0.0; 9], vec![0.0; 3]);
-        for (pts, c, h) in slices {
-            let r = self.radius.eval(*h);
-            for p in pts.iter() {
-                let (x, y) = ((p[0] - c[0]) / r, (p[1] - c[1]) / r);
-                let row = [x * x, 2.0 * x * y, y * y];
-                for i in 0..3 {
-                    atb[i] += row[i];
-                    for j in 0..3 {
-                        ata[i * 3 + j] += row[i] * row[j];
-                    }
-                }
-            }
-        }
-        let Some(q) = solve(ata, atb) else { return };
-        let (a, b, c) = (q[0], q[1], q[2]);
-        let (tr, disc) = (a + c, ((a - c).powi(2) + 4.0 * b * b).sqrt());
-        let (big, small) = ((tr + disc) / 2.0, (tr - disc) / 2.0);
-        if !(small > 0.0) {
-            return;
-        }
-        // The major axis belongs to the smaller eigenvalue (semi-axis 1/√λ).
-        let v = if b.abs() > 1e-12 {
-            [b, small - a]
-        } else if a <= c {
-            [1.0, 0.0]
-        } else {
-            [0.0, 1.0]
-        };
-        let n = v[0].hypot(v[1]);
-        self.major_dir = [v[0] / n, v[1] / n];
-        self.ratio = (small / big).sqrt();
-    }
-
-    /// The mean radius at which the slice's points lie around `centre` (the shape's size that
-    /// fits them, its ratio and direction kept).
-    fn size_around(&self, pts: &[[f64; 2]], centre: [f64; 2]) -> f64 {
-        let (u, q) = (self.major_dir, self.ratio.sqrt());
-        let elliptic = |p: &[f64; 2]| {
-            let (dx, dy) = (p[0] - centre[0], p[1] - centre[1]);
-            let (a, b) = (dx * u[0] + dy * u[1], -dx * u[1] + dy * u[0]);
-            (a * a * q * q + b * b / (q * q)).sqrt()
-        };
-        pts.iter().map(elliptic).sum::<f64>() / pts.len() as f64
-    }
 }
 
-/// Rounds of centres and shape in [`FitMethod::Cylinder`], at most.
-const ROUNDS: usize = 4;
-/// A round that moves no slice centre further than this (mm) ends them: a hundredth of the
-/// millimetre the skeleton is judged in.
-const SETTLED_MM: f64 = 0.01;
-
-/// [`FitMethod::Cylinder`]: an elliptic shape shared along the trunk, from the slices' own
-/// ellipses, then in turns every slice's centre with it and, from all points at once, its ratio,
-/// direction and size.
+/// [`FitMethod::Cylinder`]: the trunk's section shape shared by every slice. The elliptic shape
+/// (started from the slices' own ellipses) and, separately, the round one (started from each
+/// slice's own Taubin circle) are fitted to every point jointly ([`trunk_shape::refine`]),
+/// each slice keeping its own centre. The round shape is kept
+/// unless the ellipse lowers the residual by more than its two extra parameters are worth (the
+/// Bayesian information criterion: 2·ln N residual variances): on a short arc the data cannot
+/// pin an ellipse's ratio and direction, and a free ratio then fits the noise and moves every
+/// centre with it.
 fn fit_with_shared_shape(
     buckets: &[Vec<[f64; 2]>],
     own: &[Option<Fit2>],
     height: impl Fn(usize) -> f64 + Sync,
     opts: &SkeletonOptions,
 ) -> Result<Vec<Option<Fit2>>, String> {
+    use rayon::prelude::*;
     let in_range = |f: &Fit2| f.radius >= opts.radius_range[0] && f.radius <= opts.radius_range[1];
     let first: Vec<(f64, Fit2)> =
         own.iter().enumerate().filter_map(|(k, f)| f.filter(in_range).map(|f| (height(k), f))).collect();
-    let mut shape = SharedShape::of(&first).ok_or("too few slices with an ellipse for the trunk's shape")?;
-    let mut fits: Vec<Option<Fit2>> = own.to_vec();
-    for round in 0..ROUNDS {
-        let before = fits.clone();
-        use rayon::prelude::*;
-        fits = buckets
-            .par_iter()
-            .zip(&fits)
-            .enumerate()
-            .map(|(k, (b, f))| {
-                let seed = f.or_else(|| circle_taubin(b))?.center;
-                (b.len() >= opts.min_points).then(|| shape.fit_centre(b, height(k), seed)).flatten()
-            })
-            .collect();
-        let placed: Vec<PlacedSlice> = fits
-            .iter()
-            .enumerate()
-            .filter_map(|(k, f)| f.map(|f| (buckets[k].as_slice(), f.center, height(k))))
-            .collect();
-        shape.pooled_form(&placed);
-        let (hs, rs): (Vec<f64>, Vec<f64>) = placed.iter().map(|(pts, c, h)| (*h, shape.size_around(pts, *c))).unzip();
-        shape.radius = Poly::fit_trimmed(&hs, &rs, 1, 0.5).ok_or("too few slices for the trunk's shape")?;
-        // Converged when no centre moved by more than SETTLED_MM in this round (the first round
-        // always runs: it replaces the slices' own ellipses).
-        let moved = fits.iter().zip(&before).filter_map(|(f, b)| Some((f.as_ref()?.center, b.as_ref()?.center)));
-        if round > 0 && moved.map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1])).fold(0.0, f64::max) < SETTLED_MM {
-            break;
+    let shape = SharedShape::of(&first).ok_or("too few slices with an ellipse for the trunk's shape")?;
+    // Every slice with enough points takes part, its centre started from its own ellipse (or,
+    // where that failed, its Taubin circle).
+    let placed: Vec<Option<Fit2>> = buckets
+        .iter()
+        .zip(own)
+        .map(|(b, f)| if b.len() < opts.min_points { None } else { f.filter(in_range).or_else(|| circle_taubin(b)) })
+        .collect();
+    let used: Vec<usize> = (0..buckets.len()).filter(|&k| placed[k].is_some()).collect();
+    let slices: Vec<trunk_shape::Slice> = used.iter().map(|&k| (buckets[k].as_slice(), height(k))).collect();
+    let start = |centres: Vec<[f64; 2]>, radius: &Poly, s: f64, phi: f64| trunk_shape::SharedFit {
+        centres,
+        r: [radius.coef[0], radius.coef.get(1).copied().unwrap_or(0.0)],
+        h_mid: radius.shift,
+        h_half: radius.scale,
+        s,
+        phi,
+        cost: f64::INFINITY,
+        points: slices.iter().map(|(p, _)| p.len()).sum(),
+    };
+    let (s0, phi0) = ((0.5 * shape.ratio.ln()).max(-0.9), shape.major_dir[1].atan2(shape.major_dir[0]));
+    let from_own = start(used.iter().map(|&k| placed[k].unwrap().center).collect(), &shape.radius, s0, phi0);
+    // Each slice's own Taubin circle starts the round shape (the joint fit then removes its pull
+    // on a short arc).
+    let circles: Vec<Option<Fit2>> = used.par_iter().map(|&k| circle_taubin(&buckets[k]).filter(in_range)).collect();
+    let (hs, rs): (Vec<f64>, Vec<f64>) =
+        used.iter().zip(&circles).filter_map(|(&k, c)| c.map(|c| (height(k), c.radius))).unzip();
+    let round = Poly::fit_trimmed(&hs, &rs, 1, 0.5).and_then(|radius| {
+        let centres = used.iter().zip(&circles).map(|(&k, c)| c.map_or(placed[k].unwrap().center, |c| c.center));
+        trunk_shape::refine(&slices, start(centres.collect(), &radius, 0.0, 0.0), false)
+    });
+    // Whether the ellipse is worth its two extra parameters over the round fit.
+    let worth_it = |e: &trunk_shape::SharedFit, r: &trunk_shape::SharedFit| {
+        let dof = e.points.saturating_sub(2 * slices.len() + 4).max(1) as f64;
+        r.cost - e.cost > 2.0 * (e.points.max(2) as f64).ln() * e.cost / dof
+    };
+    let mut elliptic = trunk_shape::refine(&slices, from_own, true);
+    if let Some(r) = &round {
+        // Where the ellipse from the slices' own does not beat the round fit, the ellipse
+        // started from the round fit may.
+        if elliptic.as_ref().is_none_or(|e| !worth_it(e, r)) {
+            let from_round = trunk_shape::SharedFit { s: s0, phi: phi0, ..r.clone() };
+            if let Some(e) = trunk_shape::refine(&slices, from_round, true) {
+                if elliptic.as_ref().is_none_or(|x| e.cost < x.cost) {
+                    elliptic = Some(e);
+                }
+            }
         }
+    }
+    let chosen = match (elliptic, round) {
+        (Some(e), Some(r)) => {
+            if worth_it(&e, &r) {
+                e
+            } else {
+                r
+            }
+        }
+        (Some(f), None) | (None, Some(f)) => f,
+        (None, None) => return Ok(placed),
+    };
+    let mut fits = vec![None; buckets.len()];
+    for (j, &k) in used.iter().enumerate() {
+        let h = height(k);
+        let (axes, major_dir) = chosen.axes_at(h);
+        let rms = (chosen.slice_cost(&buckets[k], j, h) / buckets[k].len() as f64).sqrt();
+        fits[k] = Some(Fit2 { center: chosen.centres[j], radius: chosen.radius_at(h), axes, major_dir, rms });
     }
     Ok(fits)
 }
