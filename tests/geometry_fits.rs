@@ -357,3 +357,28 @@ fn default_skeleton_holds_on_full_and_partial_arcs() {
         }
     }
 }
+
+#[test]
+fn default_skeleton_ignores_a_few_points_off_the_trunk() {
+    // 2 % of the cloud 30-80 mm outside a round trunk's surface (the clusters of background
+    // and flying pixels a radius filter keeps), over 180° and 150° of arc: the shared shape is
+    // fitted to the points near the surface, so the skeleton holds as on a clean cloud.
+    for arc_deg in [180.0, 150.0] {
+        let mut rng = Rng(5 + arc_deg as u64);
+        let mut worst = 0.0f64;
+        for _ in 0..5 {
+            let (mut pts, c0, axis) = trunk_cloud(&mut rng, arc_deg, 150.0, 150.0);
+            let (u, w) = section_basis(axis);
+            for _ in 0..pts.len() / 50 {
+                let t = (rng.unit() - 0.5) * f64::to_radians(arc_deg);
+                let h = (rng.unit() - 0.5) * 500.0;
+                let r = 150.0 + 30.0 + 50.0 * rng.unit();
+                pts.push([0, 1, 2].map(|i| c0[i] + h * axis[i] + r * (t.sin() * u[i] + t.cos() * w[i])));
+            }
+            let sk = fit_skeleton(&pts, &SkeletonOptions::default()).expect("a skeleton");
+            worst = worst.max(skeleton_error(&sk, c0, axis).1);
+        }
+        eprintln!("{arc_deg}° of arc, 2 % outliers: worst distance from the axis {worst:.2} mm");
+        assert!(worst < 1.0, "{arc_deg}°: {worst:.2} mm");
+    }
+}

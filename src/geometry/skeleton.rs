@@ -226,7 +226,38 @@ fn fit_with_shared_shape(
         .map(|(b, f)| if b.len() < opts.min_points { None } else { f.filter(in_range).or_else(|| circle_taubin(b)) })
         .collect();
     let used: Vec<usize> = (0..buckets.len()).filter(|&k| placed[k].is_some()).collect();
-    let slices: Vec<trunk_shape::Slice> = used.iter().map(|&k| (buckets[k].as_slice(), height(k))).collect();
+    let all: Vec<trunk_shape::Slice> = used.iter().map(|&k| (buckets[k].as_slice(), height(k))).collect();
+    let total = |slices: &[trunk_shape::Slice]| slices.iter().map(|(p, _)| p.len()).sum::<usize>();
+    // Each slice's own Taubin circle starts the round shape (the joint fit then removes its pull
+    // on a short arc). A first round fit over every point finds the points far off any trunk
+    // surface (the radius filter keeps small clusters of background and flying pixels: 1-2 %
+    // of one held-out frame's cloud lay 30 mm and more outside its trunk, and pulled the
+    // least-squares ellipse to 238 × 147 mm on a 109 × 101 mm trunk); every fit after it runs
+    // on the points within 3 robust standard deviations of it.
+    let circles: Vec<Option<Fit2>> = used.par_iter().map(|&k| circle_taubin(&buckets[k]).filter(in_range)).collect();
+    let (hs, rs): (Vec<f64>, Vec<f64>) =
+        used.iter().zip(&circles).filter_map(|(&k, c)| c.map(|c| (height(k), c.radius))).unzip();
+    let first_round = Poly::fit_trimmed(&hs, &rs, 1, 0.5).and_then(|radius| {
+        let centres = used.iter().zip(&circles).map(|(&k, c)| c.map_or(placed[k].unwrap().center, |c| c.center));
+        let f = trunk_shape::SharedFit {
+            centres: centres.collect(),
+            r: [radius.coef[0], radius.coef.get(1).copied().unwrap_or(0.0)],
+            h_mid: radius.shift,
+            h_half: radius.scale,
+            s: 0.0,
+            phi: 0.0,
+            cost: f64::INFINITY,
+            points: total(&all),
+        };
+        trunk_shape::refine(&all, f, false)
+    });
+    let kept: Vec<Vec<[f64; 2]>> = match &first_round {
+        Some(r) => r.inliers(&all, 3.0, opts.min_points),
+        None => all.iter().map(|(p, _)| p.to_vec()).collect(),
+    };
+    let slices: Vec<trunk_shape::Slice> = kept.iter().zip(&all).map(|(p, (_, h))| (p.as_slice(), *h)).collect();
+    let round = first_round
+        .and_then(|r| trunk_shape::refine(&slices, trunk_shape::SharedFit { points: total(&slices), ..r }, false));
     let start = |centres: Vec<[f64; 2]>, radius: &Poly, s: f64, phi: f64| trunk_shape::SharedFit {
         centres,
         r: [radius.coef[0], radius.coef.get(1).copied().unwrap_or(0.0)],
@@ -235,19 +266,10 @@ fn fit_with_shared_shape(
         s,
         phi,
         cost: f64::INFINITY,
-        points: slices.iter().map(|(p, _)| p.len()).sum(),
+        points: total(&slices),
     };
     let (s0, phi0) = ((0.5 * shape.ratio.ln()).max(-0.9), shape.major_dir[1].atan2(shape.major_dir[0]));
     let from_own = start(used.iter().map(|&k| placed[k].unwrap().center).collect(), &shape.radius, s0, phi0);
-    // Each slice's own Taubin circle starts the round shape (the joint fit then removes its pull
-    // on a short arc).
-    let circles: Vec<Option<Fit2>> = used.par_iter().map(|&k| circle_taubin(&buckets[k]).filter(in_range)).collect();
-    let (hs, rs): (Vec<f64>, Vec<f64>) =
-        used.iter().zip(&circles).filter_map(|(&k, c)| c.map(|c| (height(k), c.radius))).unzip();
-    let round = Poly::fit_trimmed(&hs, &rs, 1, 0.5).and_then(|radius| {
-        let centres = used.iter().zip(&circles).map(|(&k, c)| c.map_or(placed[k].unwrap().center, |c| c.center));
-        trunk_shape::refine(&slices, start(centres.collect(), &radius, 0.0, 0.0), false)
-    });
     // Whether the ellipse is worth its two extra parameters over the round fit.
     let worth_it = |e: &trunk_shape::SharedFit, r: &trunk_shape::SharedFit| {
         let dof = e.points.saturating_sub(2 * slices.len() + 4).max(1) as f64;
@@ -281,7 +303,7 @@ fn fit_with_shared_shape(
     for (j, &k) in used.iter().enumerate() {
         let h = height(k);
         let (axes, major_dir) = chosen.axes_at(h);
-        let rms = (chosen.slice_cost(&buckets[k], j, h) / buckets[k].len() as f64).sqrt();
+        let rms = (chosen.slice_cost(&kept[j], j, h) / kept[j].len() as f64).sqrt();
         fits[k] = Some(Fit2 { center: chosen.centres[j], radius: chosen.radius_at(h), axes, major_dir, rms });
     }
     Ok(fits)

@@ -50,6 +50,39 @@ impl SharedFit {
         pts.iter().map(|p| sampson(p, self.centres[k], m).0.powi(2)).sum()
     }
 
+    /// Each slice's points within `k_sigma` robust standard deviations (1.4826 × the median
+    /// absolute Sampson distance over all points) of this fit; a slice that would keep fewer
+    /// than `min_points` keeps all of its points.
+    pub fn inliers(&self, slices: &[Slice], k_sigma: f64, min_points: usize) -> Vec<Vec<[f64; 2]>> {
+        let dist: Vec<Vec<f64>> = slices
+            .iter()
+            .enumerate()
+            .map(|(k, (pts, h))| {
+                let m = self.form(*h).0;
+                pts.iter().map(|p| sampson(p, self.centres[k], m).0.abs()).collect()
+            })
+            .collect();
+        let mut all: Vec<f64> = dist.iter().flatten().copied().collect();
+        if all.is_empty() {
+            return slices.iter().map(|(p, _)| p.to_vec()).collect();
+        }
+        let mid = all.len() / 2;
+        let median = *all.select_nth_unstable_by(mid, f64::total_cmp).1;
+        let limit = k_sigma * 1.4826 * median;
+        slices
+            .iter()
+            .zip(&dist)
+            .map(|((pts, _), d)| {
+                let kept: Vec<[f64; 2]> = pts.iter().zip(d).filter(|(_, &e)| e <= limit).map(|(p, _)| *p).collect();
+                if kept.len() >= min_points {
+                    kept
+                } else {
+                    pts.to_vec()
+                }
+            })
+            .collect()
+    }
+
     /// The quadratic form M at height h (dᵀ·M·d = 1 on the section), and its derivatives in
     /// the shared parameters (r0, r1, s, phi).
     fn form(&self, h: f64) -> ([f64; 3], [[f64; 3]; 4]) {
