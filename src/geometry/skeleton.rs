@@ -234,6 +234,9 @@ fn fit_with_shared_shape(
     // of one held-out frame's cloud lay 30 mm and more outside its trunk, and pulled the
     // least-squares ellipse to 238 × 147 mm on a 109 × 101 mm trunk); every fit after it runs
     // on the points within 3 robust standard deviations of it.
+    // (That first fit only has to find points centimetres off, so it runs on every fourth.)
+    let sparse: Vec<Vec<[f64; 2]>> = all.iter().map(|(p, _)| p.iter().step_by(4).copied().collect()).collect();
+    let sparse: Vec<trunk_shape::Slice> = sparse.iter().zip(&all).map(|(p, (_, h))| (p.as_slice(), *h)).collect();
     let circles: Vec<Option<Fit2>> = used.par_iter().map(|&k| circle_taubin(&buckets[k]).filter(in_range)).collect();
     let (hs, rs): (Vec<f64>, Vec<f64>) =
         used.iter().zip(&circles).filter_map(|(&k, c)| c.map(|c| (height(k), c.radius))).unzip();
@@ -247,9 +250,9 @@ fn fit_with_shared_shape(
             s: 0.0,
             phi: 0.0,
             cost: f64::INFINITY,
-            points: total(&all),
+            points: total(&sparse),
         };
-        trunk_shape::refine(&all, f, false)
+        trunk_shape::refine(&sparse, f, false)
     });
     let kept: Vec<Vec<[f64; 2]>> = match &first_round {
         Some(r) => r.inliers(&all, 3.0, opts.min_points),
