@@ -202,11 +202,10 @@ impl SharedShape {
 /// [`FitMethod::Cylinder`]: the trunk's section shape shared by every slice. The elliptic shape
 /// (started from the slices' own ellipses) and, separately, the round one (started from each
 /// slice's own Taubin circle) are fitted to every point jointly ([`trunk_shape::refine`]),
-/// each slice keeping its own centre. The round shape is kept
-/// unless the ellipse lowers the residual by more than its two extra parameters are worth (the
-/// Bayesian information criterion: 2·ln N residual variances): on a short arc the data cannot
-/// pin an ellipse's ratio and direction, and a free ratio then fits the noise and moves every
-/// centre with it.
+/// each slice keeping its own centre. The round shape is kept unless the ellipse lowers the
+/// residual by more than its two extra parameters are worth (the Bayesian information
+/// criterion: 2·ln N residual variances): on a short arc the data cannot pin an ellipse's ratio
+/// and direction, and a free ratio then fits the noise and moves every centre with it.
 fn fit_with_shared_shape(
     buckets: &[Vec<[f64; 2]>],
     own: &[Option<Fit2>],
@@ -218,61 +217,43 @@ fn fit_with_shared_shape(
     let first: Vec<(f64, Fit2)> =
         own.iter().enumerate().filter_map(|(k, f)| f.filter(in_range).map(|f| (height(k), f))).collect();
     let shape = SharedShape::of(&first).ok_or("too few slices with an ellipse for the trunk's shape")?;
+    // Each slice's Taubin circle: the round shape's start, and the start of its centre where
+    // the slice's own ellipse failed.
+    let circles: Vec<Option<Fit2>> =
+        buckets.par_iter().map(|b| (b.len() >= opts.min_points).then(|| circle_taubin(b)).flatten()).collect();
     // Every slice with enough points takes part, its centre started from its own ellipse (or,
     // where that failed, its Taubin circle).
     let placed: Vec<Option<Fit2>> = buckets
         .iter()
         .zip(own)
-        .map(|(b, f)| if b.len() < opts.min_points { None } else { f.filter(in_range).or_else(|| circle_taubin(b)) })
+        .zip(&circles)
+        .map(|((b, f), c)| if b.len() < opts.min_points { None } else { f.filter(in_range).or(*c) })
         .collect();
     let used: Vec<usize> = (0..buckets.len()).filter(|&k| placed[k].is_some()).collect();
     let all: Vec<trunk_shape::Slice> = used.iter().map(|&k| (buckets[k].as_slice(), height(k))).collect();
-    let total = |slices: &[trunk_shape::Slice]| slices.iter().map(|(p, _)| p.len()).sum::<usize>();
-    // Each slice's own Taubin circle starts the round shape (the joint fit then removes its pull
-    // on a short arc). A first round fit over every point finds the points far off any trunk
-    // surface (the radius filter keeps small clusters of background and flying pixels: 1-2 %
-    // of one held-out frame's cloud lay 30 mm and more outside its trunk, and pulled the
-    // least-squares ellipse to 238 × 147 mm on a 109 × 101 mm trunk); every fit after it runs
-    // on the points within 3 robust standard deviations of it.
-    // (That first fit only has to find points centimetres off, so it runs on every fourth.)
+    // A first round fit over every point finds the points far off any trunk surface (the radius
+    // filter keeps small clusters of background and flying pixels: 1-2 % of one held-out
+    // frame's cloud lay 30 mm and more outside its trunk, and pulled the least-squares ellipse
+    // to 238 × 147 mm on a 109 × 101 mm trunk); every fit after it runs on the points within 3
+    // robust standard deviations of it. (That first fit only has to find points centimetres
+    // off, so it runs on every fourth.)
     let sparse: Vec<Vec<[f64; 2]>> = all.iter().map(|(p, _)| p.iter().step_by(4).copied().collect()).collect();
     let sparse: Vec<trunk_shape::Slice> = sparse.iter().zip(&all).map(|(p, (_, h))| (p.as_slice(), *h)).collect();
-    let circles: Vec<Option<Fit2>> = used.par_iter().map(|&k| circle_taubin(&buckets[k]).filter(in_range)).collect();
     let (hs, rs): (Vec<f64>, Vec<f64>) =
-        used.iter().zip(&circles).filter_map(|(&k, c)| c.map(|c| (height(k), c.radius))).unzip();
+        used.iter().filter_map(|&k| circles[k].filter(in_range).map(|c| (height(k), c.radius))).unzip();
     let first_round = Poly::fit_trimmed(&hs, &rs, 1, 0.5).and_then(|radius| {
-        let centres = used.iter().zip(&circles).map(|(&k, c)| c.map_or(placed[k].unwrap().center, |c| c.center));
-        let f = trunk_shape::SharedFit {
-            centres: centres.collect(),
-            r: [radius.coef[0], radius.coef.get(1).copied().unwrap_or(0.0)],
-            h_mid: radius.shift,
-            h_half: radius.scale,
-            s: 0.0,
-            phi: 0.0,
-            cost: f64::INFINITY,
-            points: total(&sparse),
-        };
-        trunk_shape::refine(&sparse, f, false)
+        let centres = used.iter().map(|&k| circles[k].filter(in_range).unwrap_or(placed[k].unwrap()).center);
+        trunk_shape::refine(&sparse, trunk_shape::SharedFit::start(centres.collect(), &radius, 0.0, 0.0), false)
     });
     let kept: Vec<Vec<[f64; 2]>> = match &first_round {
         Some(r) => r.inliers(&all, 3.0, opts.min_points),
         None => all.iter().map(|(p, _)| p.to_vec()).collect(),
     };
     let slices: Vec<trunk_shape::Slice> = kept.iter().zip(&all).map(|(p, (_, h))| (p.as_slice(), *h)).collect();
-    let round = first_round
-        .and_then(|r| trunk_shape::refine(&slices, trunk_shape::SharedFit { points: total(&slices), ..r }, false));
-    let start = |centres: Vec<[f64; 2]>, radius: &Poly, s: f64, phi: f64| trunk_shape::SharedFit {
-        centres,
-        r: [radius.coef[0], radius.coef.get(1).copied().unwrap_or(0.0)],
-        h_mid: radius.shift,
-        h_half: radius.scale,
-        s,
-        phi,
-        cost: f64::INFINITY,
-        points: total(&slices),
-    };
+    let round = first_round.and_then(|r| trunk_shape::refine(&slices, r, false));
     let (s0, phi0) = ((0.5 * shape.ratio.ln()).max(-0.9), shape.major_dir[1].atan2(shape.major_dir[0]));
-    let from_own = start(used.iter().map(|&k| placed[k].unwrap().center).collect(), &shape.radius, s0, phi0);
+    let centres = used.iter().map(|&k| placed[k].unwrap().center).collect();
+    let from_own = trunk_shape::SharedFit::start(centres, &shape.radius, s0, phi0);
     // Whether the ellipse is worth its two extra parameters over the round fit.
     let worth_it = |e: &trunk_shape::SharedFit, r: &trunk_shape::SharedFit| {
         let dof = e.points.saturating_sub(2 * slices.len() + 4).max(1) as f64;

@@ -4,7 +4,7 @@
 //! Levenberg–Marquardt on the Sampson distance of every point; the normal equations have one
 //! 2×2 block per slice and a small block of shared parameters, so each step eliminates the
 //! slices' centres (a Schur complement) and solves only the shared block.
-use super::fit::solve;
+use super::fit::{solve, Poly};
 
 /// A slice's points in its plane and its height along the axis.
 pub(crate) type Slice<'a> = (&'a [[f64; 2]], f64);
@@ -23,11 +23,26 @@ pub(crate) struct SharedFit {
     pub phi: f64,
     /// Sum of squared Sampson distances, mm².
     pub cost: f64,
-    /// Points used.
+    /// Points the fit was made to (set by [`refine`]).
     pub points: usize,
 }
 
 impl SharedFit {
+    /// A start for [`refine`]: the slices' centres, the mean radius as a line in height (a
+    /// degree-1 [`Poly`]), and the shape's s and phi.
+    pub fn start(centres: Vec<[f64; 2]>, radius: &Poly, s: f64, phi: f64) -> SharedFit {
+        SharedFit {
+            centres,
+            r: [radius.coef[0], radius.coef.get(1).copied().unwrap_or(0.0)],
+            h_mid: radius.shift,
+            h_half: radius.scale,
+            s,
+            phi,
+            cost: f64::INFINITY,
+            points: 0,
+        }
+    }
+
     pub fn radius_at(&self, h: f64) -> f64 {
         self.r[0] + self.r[1] * (h - self.h_mid) / self.h_half
     }
@@ -253,7 +268,7 @@ pub(crate) fn refine(slices: &[Slice], start: SharedFit, elliptic: bool) -> Opti
             && slices.iter().all(|(_, h)| f.radius_at(*h) > 0.0)
             && f.centres.iter().flatten().all(|v| v.is_finite())
     };
-    let mut fit = start;
+    let mut fit = SharedFit { points: slices.iter().map(|(p, _)| p.len()).sum(), ..start };
     let mut blocks = evaluate(&fit, slices, ng);
     fit.cost = blocks.cost;
     let mut lambda = 1e-3;
