@@ -73,7 +73,7 @@ fn store_mats(cb: u32, o: u32, m0: mat4x4<f32>, m1: mat4x4<f32>) {
 }
 
 // store_acc with octet stores when OUT8 (q0 and n_valid are then even).
-fn store_acc_oct(m: Acc, cb0: u32, q0: u32, n_valid: u32) {
+fn store_acc_oct(m: ptr<function, Acc>, cb0: u32, q0: u32, n_valid: u32) {
     if (!OUT8) {
         store_acc(m, cb0, q0, n_valid);
         return;
@@ -81,11 +81,11 @@ fn store_acc_oct(m: Acc, cb0: u32, q0: u32, n_valid: u32) {
     for (var j = 0u; j < 8u; j++) {
         if (j % 2u == 0u && j < QN && j < n_valid) {
             let o = (q0 + j) >> 1u;
-            store_mats(cb0, o, m.a[j], m.a[j + 1u]);
-            store_mats(cb0 + 1u, o, m.b[j], m.b[j + 1u]);
+            store_mats(cb0, o, (*m).a[j], (*m).a[j + 1u]);
+            store_mats(cb0 + 1u, o, (*m).b[j], (*m).b[j + 1u]);
             if (CB > 2u) {
-                store_mats(cb0 + 2u, o, m.c[j], m.c[j + 1u]);
-                store_mats(cb0 + 3u, o, m.d[j], m.d[j + 1u]);
+                store_mats(cb0 + 2u, o, (*m).c[j], (*m).c[j + 1u]);
+                store_mats(cb0 + 3u, o, (*m).d[j], (*m).d[j + 1u]);
             }
         }
     }
@@ -136,7 +136,7 @@ struct Segment {
 // octets holding them (a row may start mid-octet: the parity of the first quad's place in the
 // buffer picks the halves); quads left of or past the row, and rows outside the plane, are
 // the zero padding.
-fn load_row(sg: Segment, plane: u32, iy: i32) -> array<vec4<f32>, 18> {
+fn load_row(row: ptr<function, array<vec4<f32>, 18>>, sg: Segment, plane: u32, iy: i32) {
     let row_ok = iy >= 0 && iy < i32(p.shape.h);
     let a = i32(plane) + clamp(iy, 0, i32(p.shape.h) - 1) * sg.wq + sg.qx0;
     let par = u32(a) & 1u;
@@ -148,15 +148,13 @@ fn load_row(sg: Segment, plane: u32, iy: i32) -> array<vec4<f32>, 18> {
             q[k] = unpack_oct(x[u32(clamp(o0 + i32(k), 0, sg.last))]);
         }
     }
-    var row: array<vec4<f32>, 18>;
     for (var n = 0u; n < 18u; n++) {
         if (n < sg.n_quads) {
             let qx = sg.qx0 + i32(n);
             let inside = row_ok && qx >= 0 && qx < sg.wq;
-            row[n] = select(vec4<f32>(0.0), quad_of(q, n, par), inside);
+            (*row)[n] = select(vec4<f32>(0.0), quad_of(q, n, par), inside);
         }
     }
-    return row;
 }
 
 // The three taps (kx = 0, 1, 2) of one kernel row, from octet i.
@@ -172,19 +170,17 @@ fn load_taps3(i: u32) -> Taps3 {
 }
 
 // One kernel row's MACs for output quad j (input quads s j .. s j + 2 of `row`), all blocks.
-fn row_macs(m: Acc, j: u32, t: Taps3, row: array<vec4<f32>, 18>, s: u32) -> Acc {
-    var o = m;
+fn row_macs(m: ptr<function, Acc>, j: u32, t: ptr<function, Taps3>, row: ptr<function, array<vec4<f32>, 18>>, s: u32) {
     let i = s * j;
-    let qa = row[i];
-    let qb = row[i + 1u];
-    let qc = row[i + 2u];
-    o.a[j] = taps(m.a[j], Row3(t.l.a, t.m.a, t.r.a), qa, qb, qc, s);
-    o.b[j] = taps(m.b[j], Row3(t.l.b, t.m.b, t.r.b), qa, qb, qc, s);
+    let qa = (*row)[i];
+    let qb = (*row)[i + 1u];
+    let qc = (*row)[i + 2u];
+    (*m).a[j] = taps((*m).a[j], Row3((*t).l.a, (*t).m.a, (*t).r.a), qa, qb, qc, s);
+    (*m).b[j] = taps((*m).b[j], Row3((*t).l.b, (*t).m.b, (*t).r.b), qa, qb, qc, s);
     if (CB > 2u) {
-        o.c[j] = taps(m.c[j], Row3(t.l.c, t.m.c, t.r.c), qa, qb, qc, s);
-        o.d[j] = taps(m.d[j], Row3(t.l.d, t.m.d, t.r.d), qa, qb, qc, s);
+        (*m).c[j] = taps((*m).c[j], Row3((*t).l.c, (*t).m.c, (*t).r.c), qa, qb, qc, s);
+        (*m).d[j] = taps((*m).d[j], Row3((*t).l.d, (*t).m.d, (*t).r.d), qa, qb, qc, s);
     }
-    return o;
 }
 
 // The 3x3 pad-1 kernels at stride s: the work split of conv3x3_rows of conv_quad.wgsl, loading
@@ -194,7 +190,8 @@ fn conv3x3_octets(g: u32, s: u32) {
         return;
     }
     let r = row_item(g);
-    var m = init_acc(r.cb0);
+    var m: Acc;
+    init_acc(&m, r.cb0);
     let sg = Segment(i32(s * r.seg * QN) - 1, select(QN + 2u, 2u * QN + 1u, s == 2u), i32(p.shape.w >> 2u), i32(arrayLength(&x)) - 1);
     let quads = (p.shape.h * p.shape.w) >> 2u;
     let tap_step = CB >> 1u;
@@ -212,21 +209,26 @@ fn conv3x3_octets(g: u32, s: u32) {
         // are spilled) a stack round trip, so once per nine MACs beats once per three (one
         // kernel row per iteration), at the price of holding three rows. Same-run kernels
         // bench: 1.0-1.35x on the 3x3 layers of yolov8n-seg and rubber, none slower.
-        let r0 = load_row(sg, plane, iy0);
-        let r1 = load_row(sg, plane, iy0 + 1);
-        let r2 = load_row(sg, plane, iy0 + 2);
-        let t0 = load_taps3(wi);
-        let t1 = load_taps3(wi + 3u * tap_step);
-        let t2 = load_taps3(wi + 6u * tap_step);
+        var r0: array<vec4<f32>, 18>;
+        load_row(&r0, sg, plane, iy0);
+        var r1: array<vec4<f32>, 18>;
+        load_row(&r1, sg, plane, iy0 + 1);
+        var r2: array<vec4<f32>, 18>;
+        load_row(&r2, sg, plane, iy0 + 2);
+        var t0 = load_taps3(wi);
+        var t1 = load_taps3(wi + 3u * tap_step);
+        var t2 = load_taps3(wi + 6u * tap_step);
         for (var j = 0u; j < 8u; j++) {
             if (j < QN) {
-                m = row_macs(row_macs(row_macs(m, j, t0, r0, s), j, t1, r1, s), j, t2, r2, s);
+                row_macs(&m, j, &t0, &r0, s);
+                row_macs(&m, j, &t1, &r1, s);
+                row_macs(&m, j, &t2, &r2, s);
             }
         }
         wi += 9u * tap_step;
     }
     let owq = p.shape.ow >> 2u;
-    store_acc_oct(m, r.cb0, r.oy * owq + r.seg * QN, owq - r.seg * QN);
+    store_acc_oct(&m, r.cb0, r.oy * owq + r.seg * QN, owq - r.seg * QN);
 }
 
 @compute @workgroup_size(WG)
@@ -237,8 +239,8 @@ fn conv3x3o(@builtin(global_invocation_id) gid: vec3<u32>) {
 // The 1x1 work split over the plane, a flat run of octets (as conv1x1q): the accumulators of
 // QN quads from quad it.q0 for the CB channel blocks from it.cb0. Per input channel QN / 2
 // activation octets and CB / 2 weight octets feed 16 CB QN MACs.
-fn plane_macs(g: u32, it: PlaneItem) -> Acc {
-    var m = init_acc(it.cb0);
+fn plane_macs(m: ptr<function, Acc>, g: u32, it: PlaneItem) {
+    init_acc(m, it.cb0);
     let quads = (p.shape.h * p.shape.w) >> 2u;
     let octs = quads >> 1u;
     // octets past the end of the plane read the last one and are not stored
@@ -265,21 +267,20 @@ fn plane_macs(g: u32, it: PlaneItem) -> Acc {
                 let v1 = unpack_oct(x[xi[j] + plane + octs]);
                 let v2 = unpack_oct(x[xi[j] + plane + 2u * octs]);
                 let v3 = unpack_oct(x[xi[j] + plane + 3u * octs]);
-                m.a[2u * j] = mac4(m.a[2u * j], t0.a, t1.a, t2.a, t3.a, v0.a, v1.a, v2.a, v3.a);
-                m.a[2u * j + 1u] = mac4(m.a[2u * j + 1u], t0.a, t1.a, t2.a, t3.a, v0.b, v1.b, v2.b, v3.b);
-                m.b[2u * j] = mac4(m.b[2u * j], t0.b, t1.b, t2.b, t3.b, v0.a, v1.a, v2.a, v3.a);
-                m.b[2u * j + 1u] = mac4(m.b[2u * j + 1u], t0.b, t1.b, t2.b, t3.b, v0.b, v1.b, v2.b, v3.b);
+                (*m).a[2u * j] = mac4((*m).a[2u * j], t0.a, t1.a, t2.a, t3.a, v0.a, v1.a, v2.a, v3.a);
+                (*m).a[2u * j + 1u] = mac4((*m).a[2u * j + 1u], t0.a, t1.a, t2.a, t3.a, v0.b, v1.b, v2.b, v3.b);
+                (*m).b[2u * j] = mac4((*m).b[2u * j], t0.b, t1.b, t2.b, t3.b, v0.a, v1.a, v2.a, v3.a);
+                (*m).b[2u * j + 1u] = mac4((*m).b[2u * j + 1u], t0.b, t1.b, t2.b, t3.b, v0.b, v1.b, v2.b, v3.b);
                 if (CB > 2u) {
-                    m.c[2u * j] = mac4(m.c[2u * j], t0.c, t1.c, t2.c, t3.c, v0.a, v1.a, v2.a, v3.a);
-                    m.c[2u * j + 1u] = mac4(m.c[2u * j + 1u], t0.c, t1.c, t2.c, t3.c, v0.b, v1.b, v2.b, v3.b);
-                    m.d[2u * j] = mac4(m.d[2u * j], t0.d, t1.d, t2.d, t3.d, v0.a, v1.a, v2.a, v3.a);
-                    m.d[2u * j + 1u] = mac4(m.d[2u * j + 1u], t0.d, t1.d, t2.d, t3.d, v0.b, v1.b, v2.b, v3.b);
+                    (*m).c[2u * j] = mac4((*m).c[2u * j], t0.c, t1.c, t2.c, t3.c, v0.a, v1.a, v2.a, v3.a);
+                    (*m).c[2u * j + 1u] = mac4((*m).c[2u * j + 1u], t0.c, t1.c, t2.c, t3.c, v0.b, v1.b, v2.b, v3.b);
+                    (*m).d[2u * j] = mac4((*m).d[2u * j], t0.d, t1.d, t2.d, t3.d, v0.a, v1.a, v2.a, v3.a);
+                    (*m).d[2u * j + 1u] = mac4((*m).d[2u * j + 1u], t0.d, t1.d, t2.d, t3.d, v0.b, v1.b, v2.b, v3.b);
                 }
             }
         }
         wi += 4u * tap_step;
     }
-    return m;
 }
 
 @compute @workgroup_size(WG)
@@ -288,8 +289,9 @@ fn conv1x1o(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     let it = plane_item(gid.x);
-    let m = plane_macs(gid.x, it);
-    store_acc_oct(m, it.cb0, it.q0, ((p.shape.h * p.shape.w) >> 2u) - it.q0);
+    var m: Acc;
+    plane_macs(&m, gid.x, it);
+    store_acc_oct(&m, it.cb0, it.q0, ((p.shape.h * p.shape.w) >> 2u) - it.q0);
 }
 
 // ConvTranspose2d k2 s2 p0 (the Proto upsample) as the 1x1 work split. Its weights are read
@@ -313,7 +315,8 @@ fn convt2x2o(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     let it = plane_item(gid.x);
-    let m = plane_macs(gid.x, it);
+    var m: Acc;
+    plane_macs(&m, gid.x, it);
     let quads = (p.shape.h * p.shape.w) >> 2u;
     let wq = p.shape.w >> 2u;
     // block it.cb0 / 4 of 4 output channels (4 taps each): its first channel is it.cb0

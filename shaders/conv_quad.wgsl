@@ -62,7 +62,8 @@ fn conv3x3_rows(g: u32, s: u32) {
         return;
     }
     let r = row_item(g);
-    var m = init_acc(r.cb0);
+    var m: Acc;
+    init_acc(&m, r.cb0);
     let wq = i32(p.shape.w >> 2u);
     let quads = (p.shape.h * p.shape.w) >> 2u;
     let qx0 = i32(s * r.seg * QN) - 1; // the input quad left of the segment
@@ -104,7 +105,7 @@ fn conv3x3_rows(g: u32, s: u32) {
         }
     }
     let owq = p.shape.ow >> 2u;
-    store_acc(m, r.cb0, r.oy * owq + r.seg * QN, owq - r.seg * QN);
+    store_acc(&m, r.cb0, r.oy * owq + r.seg * QN, owq - r.seg * QN);
 }
 
 @compute @workgroup_size(WG)
@@ -121,7 +122,8 @@ fn conv1x1q(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
     let it = plane_item(gid.x);
     let quads = (p.shape.h * p.shape.w) >> 2u;
-    var m = init_acc(it.cb0);
+    var m: Acc;
+    init_acc(&m, it.cb0);
     // quads past the end of the plane read the last quad and are not stored
     var xi: array<u32, 8>;
     for (var j = 0u; j < 8u; j++) {
@@ -152,5 +154,5 @@ fn conv1x1q(@builtin(global_invocation_id) gid: vec3<u32>) {
         wa += 1u;
         wb += 1u;
     }
-    store_acc(m, it.cb0, it.q0, quads - it.q0);
+    store_acc(&m, it.cb0, it.q0, quads - it.q0);
 }

@@ -96,6 +96,10 @@ fn store_mat(cb: u32, q: u32, m: mat4x4<f32>) {
 
 // The accumulators of one invocation: output channel blocks cb0 (a), cb0 + 1 (b) and, when
 // CB is 4, cb0 + 2 (c) and cb0 + 3 (d); QN quads each.
+// A kernel holds one `var m: Acc` per invocation and hands it to its helpers by pointer. Passed
+// and returned by value, every call copied all 128 vec4, and lavapipe's pipeline creation
+// (the NIR passes, which run on every process start) took 2-4x longer for the same final code
+// (docs/benchmarks.md, "Start-up").
 struct Acc {
     a: array<mat4x4<f32>, 8>,
     b: array<mat4x4<f32>, 8>,
@@ -103,35 +107,33 @@ struct Acc {
     d: array<mat4x4<f32>, 8>,
 }
 
-fn init_acc(cb0: u32) -> Acc {
-    var m: Acc;
+fn init_acc(m: ptr<function, Acc>, cb0: u32) {
     let ba = bias_mat(bias[cb0]);
     let bb = bias_mat(bias[cb0 + 1u]);
     let bc = bias_mat(bias[cb0 + min(2u, CB - 1u)]);
     let bd = bias_mat(bias[cb0 + CB - 1u]);
     for (var j = 0u; j < 8u; j++) {
         if (j < QN) {
-            m.a[j] = ba;
-            m.b[j] = bb;
+            (*m).a[j] = ba;
+            (*m).b[j] = bb;
             if (CB > 2u) {
-                m.c[j] = bc;
-                m.d[j] = bd;
+                (*m).c[j] = bc;
+                (*m).d[j] = bd;
             }
         }
     }
-    return m;
 }
 
 // Quads q0 .. q0 + QN - 1 of the output plane, of which the first n_valid exist (a 3x3
 // segment may pass its row's end, a 1x1 run the plane's).
-fn store_acc(m: Acc, cb0: u32, q0: u32, n_valid: u32) {
+fn store_acc(m: ptr<function, Acc>, cb0: u32, q0: u32, n_valid: u32) {
     for (var j = 0u; j < 8u; j++) {
         if (j < QN && j < n_valid) {
-            store_mat(cb0, q0 + j, m.a[j]);
-            store_mat(cb0 + 1u, q0 + j, m.b[j]);
+            store_mat(cb0, q0 + j, (*m).a[j]);
+            store_mat(cb0 + 1u, q0 + j, (*m).b[j]);
             if (CB > 2u) {
-                store_mat(cb0 + 2u, q0 + j, m.c[j]);
-                store_mat(cb0 + 3u, q0 + j, m.d[j]);
+                store_mat(cb0 + 2u, q0 + j, (*m).c[j]);
+                store_mat(cb0 + 3u, q0 + j, (*m).d[j]);
             }
         }
     }

@@ -13,7 +13,8 @@ pub struct Startup {
     t0: Instant,
     last: Instant,
     phases: Vec<(&'static str, f64)>,
-    trace: bool,
+    /// `TAPVISION_STARTUP_TRACE`: 0 off, else how many of the slowest pipelines to list.
+    trace: usize,
     stop: Option<mpsc::Sender<()>>,
     waiter: Option<std::thread::JoinHandle<bool>>,
 }
@@ -21,7 +22,11 @@ pub struct Startup {
 impl Startup {
     /// Start the clock (and the progress timer).
     pub fn begin() -> Startup {
-        let trace = std::env::var("TAPVISION_STARTUP_TRACE").is_ok_and(|v| v == "1");
+        let trace = match std::env::var("TAPVISION_STARTUP_TRACE").as_deref() {
+            Ok("1") => 10,
+            Ok("all") => usize::MAX,
+            _ => 0,
+        };
         let (tx, rx) = mpsc::channel::<()>();
         let waiter = std::thread::spawn(move || {
             if rx.recv_timeout(PROGRESS_AFTER) == Err(mpsc::RecvTimeoutError::Timeout) {
@@ -64,7 +69,7 @@ impl Startup {
         if let Err(e) = &saved {
             eprintln!("warning: pipeline cache not saved: {e}");
         }
-        if !self.trace {
+        if self.trace == 0 {
             return;
         }
         let save_ms = t.elapsed().as_secs_f64() * 1e3;
@@ -93,7 +98,7 @@ impl Startup {
         }
         let mut ev = st.events;
         ev.sort_by(|a, b| b.ms.total_cmp(&a.ms));
-        for e in ev.iter().take(10) {
+        for e in ev.iter().take(self.trace) {
             eprintln!("  {:9.1} ms  create {}", e.ms, e.name);
         }
     }
