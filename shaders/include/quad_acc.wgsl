@@ -32,8 +32,8 @@ override HAS_RES: bool = false;
 // output channels per invocation, 2 or 4 (the upload pads the blocks to a multiple of 4).
 override QN: u32 = 8u;
 override CB: u32 = 2u;
-// Invocations per workgroup (64, 32, 16 or 8), picked per layer so that small layers still
-// give lavapipe's worker threads enough workgroups to share (`workgroup_size_for`).
+// Invocations per workgroup: ROW_WORKGROUP_SIZE (8) from the Rust side, one lavapipe SIMD row,
+// so that small layers still give lavapipe's worker threads enough workgroups to share.
 override WG: u32 = 64u;
 // Stride of the 3x3 kernels (1 or 2).
 override STRIDE: u32 = 1u;

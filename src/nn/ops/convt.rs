@@ -1,7 +1,7 @@
 //! ConvTranspose2d, kernel 2, stride 2, padding 0 (the Proto upsample). Three kernels, tried in
 //! the order of [`CONVT_KERNELS`]: [`ConvTRowOctet`] (`convt2x2o` in conv_oct.wgsl),
 //! [`ConvTRowQuad`] (`convt2x2q`) and [`ConvTPixel`] (`convt2x2`, convt.wgsl).
-use super::conv::{octet_plane, workgroup_size_for, ConvShape, QuadUniform};
+use super::conv::{octet_plane, ROW_WORKGROUP_SIZE, ConvShape, QuadUniform};
 use super::{bytes_of, check_shape, check_view, model_err};
 use crate::error::Result;
 use crate::gpu::shader_types::include::quad_acc;
@@ -176,7 +176,7 @@ impl ConvTKernel for ConvTRowOctet {
             cout_pg: w.c_out,
             ..Default::default()
         };
-        let wg = workgroup_size_for(n_inv * n_cb);
+        let wg = ROW_WORKGROUP_SIZE;
         let consts = quad_acc::Overrides { qn: Some(qn), cb: Some(4), wg: Some(wg), ..Default::default() };
         let d = Kernel::new(gpu, "conv_oct", "convt2x2o")
             .label(format!("{} convt2x2o", p.label))

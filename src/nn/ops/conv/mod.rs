@@ -18,7 +18,7 @@ mod tiled;
 pub use depthwise::{Depthwise, DepthwiseRowQuad};
 pub use gemm::Gemm;
 pub use general::General;
-pub(super) use row::{workgroup_size_for, QuadUniform};
+pub(super) use row::{QuadUniform, ROW_WORKGROUP_SIZE};
 pub(super) use row_octet::octet_plane;
 pub use row_octet::RowOctet;
 pub use row_quad::RowQuad;

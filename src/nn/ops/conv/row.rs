@@ -55,13 +55,15 @@ fn kernel_name(family: RowFamily, shape: RowShape) -> &'static str {
     }
 }
 
-/// Invocations per workgroup (`WG` of the row kernels) for a dispatch of `invocations`: 64
-/// unless that gives fewer than 16 workgroups, then the largest of 32, 16 and 8 that gives 16
-/// (or 8). Lavapipe runs each workgroup on one worker thread; a 20x20 P5 layer of 128 channels
-/// is 160 invocations, 3 workgroups of 64 for 2 threads.
-pub(in crate::nn::ops) fn workgroup_size_for(invocations: u32) -> u32 {
-    [64, 32, 16].into_iter().find(|&wg| invocations.div_ceil(wg) >= 16).unwrap_or(8)
-}
+/// Invocations per workgroup (`WG`) of the row kernels, the smallest one SIMD row of lavapipe
+/// runs (8 lanes of 32 bits at 256 bits). Lavapipe hands each workgroup to one of its worker
+/// threads, so small layers need small workgroups to keep every thread busy (a 20x20 P5 layer
+/// of 128 channels is 160 invocations: 3 workgroups of 64 for 2 threads). On the largest layers
+/// 8 is a few percent slower than 64, not measurable per frame. One size for every layer keeps
+/// one pipeline per kernel variant: sizes picked per layer (64, 32, 16 or 8) had made 30 row
+/// pipelines of 12, which lavapipe creates in every process and compiles at every cold start
+/// (docs/benchmarks.md, "Start-up").
+pub(in crate::nn::ops) const ROW_WORKGROUP_SIZE: u32 = 8;
 
 /// Output quads per invocation (`QN`) over output rows of `row_quads` quads: the count out of
 /// 8, 5 and 4 that loads the least per row, counting the input loads of a segment (row-quad:
@@ -127,8 +129,7 @@ pub(super) fn prepare(
         cout_pg: w.c_out / p.groups,
         ..Default::default()
     };
-    let invocations = n_inv * n_cb;
-    let wg = workgroup_size_for(invocations);
+    let wg = ROW_WORKGROUP_SIZE;
     let mut consts = quad_acc::Overrides {
         act: Some(p.act.code()),
         has_res: Some(problem.residual.is_some()),
@@ -174,7 +175,7 @@ pub(super) fn prepare(
     let d = k
         .uniform(&u)
         .bindings(&buffers)
-        .groups([invocations.div_ceil(wg), 1, 1])
+        .groups([(n_inv * n_cb).div_ceil(wg), 1, 1])
         .cost(2 * problem.macs(), problem.bytes())
         .build()?;
     Ok(vec![d])
