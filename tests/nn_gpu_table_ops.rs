@@ -134,6 +134,23 @@ fn maxpool_cases(precision: Precision) {
     }
 }
 
+/// The profiler's bytes count stored activations at the storage precision's size: the same
+/// maxpool moves half the bytes in f16.
+#[test]
+fn profiler_bytes_follow_the_storage_precision() {
+    let bytes = |precision: Precision| {
+        let g = gpu_table(precision);
+        let (c, h, w) = (3u32, 7u32, 9u32);
+        let x = Tensor::new(g.storage("x", g.store_len((c * h * w) as u64)), 0, [c, h, w]);
+        let y = Tensor::new(g.storage("y", g.store_len((c * h * w) as u64)), 0, [c, h, w]);
+        let ds = ops::maxpool(&g, "sppf.m", &x, 5, 1, 2, &y).unwrap();
+        ds.iter().map(|d| d.bytes).sum::<u64>()
+    };
+    let (f32_bytes, f16_bytes) = (bytes(Precision::F32), bytes(Precision::F16));
+    assert_eq!(f32_bytes, 2 * 3 * 7 * 9 * 4, "input and output in f32");
+    assert_eq!(f16_bytes, f32_bytes / 2, "f16 storage moves half the bytes");
+}
+
 #[test]
 fn maxpool_f32() {
     maxpool_cases(Precision::F32);

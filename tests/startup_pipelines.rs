@@ -19,7 +19,8 @@ fn bundled_model_session_stays_within_the_pipeline_budget() {
     let mut net = Network::load(&gpu, &weights).unwrap();
     let dispatches = net.session(384, 640).unwrap().dispatches().len();
     let st = gpu.startup_stats();
-    let names: Vec<&str> = st.events.iter().filter(|e| e.kind == CreateKind::Pipeline).map(|e| e.name.as_str()).collect();
+    let names: Vec<&str> =
+        st.events.iter().filter(|e| e.kind == CreateKind::Pipeline).map(|e| e.name.as_str()).collect();
     assert_eq!(names.len(), st.pipelines, "every pipeline is recorded once");
     assert!(
         st.pipelines <= PIPELINE_BUDGET,

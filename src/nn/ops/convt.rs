@@ -1,7 +1,7 @@
 //! ConvTranspose2d, kernel 2, stride 2, padding 0 (the Proto upsample). Three kernels, tried in
 //! the order of [`CONVT_KERNELS`]: [`ConvTRowOctet`] (`convt2x2o` in conv_oct.wgsl),
 //! [`ConvTRowQuad`] (`convt2x2q`) and [`ConvTPixel`] (`convt2x2`, convt.wgsl).
-use super::conv::{octet_plane, ROW_WORKGROUP_SIZE, ConvShape, QuadUniform};
+use super::conv::{octet_plane, ConvShape, QuadUniform, ROW_WORKGROUP_SIZE};
 use super::{bytes_of, check_shape, check_view, model_err};
 use crate::error::Result;
 use crate::gpu::shader_types::include::quad_acc;
@@ -76,8 +76,8 @@ impl ConvTProblem<'_> {
         self.y.len() as u64 * self.w.c_in as u64
     }
 
-    fn bytes(&self) -> u64 {
-        bytes_of(self.x.len() as u64 + self.y.len() as u64 + self.w.wts.size() / 4)
+    fn bytes(&self, gpu: &Gpu) -> u64 {
+        bytes_of(gpu, self.x.len() as u64 + self.y.len() as u64) + self.w.wts.size()
     }
 }
 
@@ -187,7 +187,7 @@ impl ConvTKernel for ConvTRowOctet {
             .bind(3, &x.buffer)
             .bind(7, &y.buffer)
             .groups([(n_inv * n_cb).div_ceil(wg), 1, 1])
-            .cost(2 * p.macs(), p.bytes())
+            .cost(2 * p.macs(), p.bytes(gpu))
             .build()?;
         Ok(vec![d])
     }
@@ -244,7 +244,7 @@ fn pixel_kernel(gpu: &Gpu, p: &ConvTProblem, entry: &str, gx: u32) -> Result<Vec
         .uniform(&u)
         .buffers(&[&w.wts, &w.bias, &x.buffer, &y.buffer])
         .groups([gx, w.c_out.div_ceil(4), 1])
-        .cost(2 * p.macs(), p.bytes())
+        .cost(2 * p.macs(), p.bytes(gpu))
         .build()?;
     Ok(vec![d])
 }

@@ -130,7 +130,7 @@ pub fn focal_next(gpu: &Gpu, label: &str, x: &Tensor, w: &FocalWeights, y: &Tens
             .uniform(&u)
             .buffers(&[&s2.buffer, &s1.buffer])
             .groups(groups_1d(plane, 64))
-            .cost(5 * (c * plane) as u64, bytes_of(2 * (c * plane) as u64))
+            .cost(5 * (c * plane) as u64, bytes_of(gpu, 2 * (c * plane) as u64))
             .build()?,
     );
     ds.extend(conv2d(gpu, &format!("{label}.pwconv1"), &s1, &w.pw1, None, &hid)?);

@@ -76,7 +76,10 @@ pub fn head_decode(
         .uniform(&u)
         .buffers(&[&box_.buffer, &cls.buffer, mc_buf, &output0.buffer])
         .groups([(h * w).div_ceil(64), 1, 1])
-        .cost(n * (4 * reg_max as u64 * 4 + nc as u64 * 4), bytes_of(n * 2 * (4 * reg_max + nc + nm) as u64))
+        .cost(
+            n * (4 * reg_max as u64 * 4 + nc as u64 * 4),
+            bytes_of(gpu, n * (4 * reg_max + nc + nm) as u64) + 4 * n * (4 + nc + nm) as u64,
+        )
         .build()?;
     Ok(vec![d])
 }

@@ -31,7 +31,7 @@ fn kernel<'a>(
     y: &'a Tensor,
     flops: u64,
 ) -> Kernel<'a> {
-    let bytes = bytes_of(x.len() as u64 + y.len() as u64);
+    let bytes = bytes_of(gpu, x.len() as u64 + y.len() as u64);
     // The copy and the quad kernels are flat over `u.n` items; the per-element maxpool and
     // upsample take a (column, row, channel) grid.
     let groups = match entry {

@@ -85,7 +85,7 @@ impl ConvKernel for DepthwiseRowQuad {
             .bind(4, problem.residual_buffer())
             .bind(5, &problem.y.buffer)
             .groups([(segs * problem.oh * w.c_out).div_ceil(64), 1, 1])
-            .cost(2 * problem.macs(), problem.bytes())
+            .cost(2 * problem.macs(), problem.store_bytes(gpu, &problem.w.wts))
             .build()?;
         Ok(vec![d])
     }

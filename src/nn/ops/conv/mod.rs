@@ -24,7 +24,7 @@ pub use row_octet::RowOctet;
 pub use row_quad::RowQuad;
 pub use tiled::Tiled;
 
-use super::{bytes_of, check_shape_in, check_view_in, model_err, ConvParams};
+use super::{check_shape_in, check_view_in, model_err, ConvParams};
 use crate::error::Result;
 use crate::gpu::{Dispatch, Gpu, KernelTable, Precision, Tensor};
 
@@ -232,14 +232,8 @@ impl<'a> ConvProblem<'a> {
         self.w.c_out as u64 * self.oh as u64 * self.ow as u64 * (self.w.c_in / p.groups * p.kh * p.kw) as u64
     }
 
-    /// Bytes moved (input, packed weights, output, residual), for the profiler.
-    fn bytes(&self) -> u64 {
-        let outputs = self.y.len() as u64 * (1 + self.residual.is_some() as u64);
-        bytes_of(self.x.len() as u64 + self.w.wts.size() / 4 + outputs)
-    }
-
-    /// [`ConvProblem::bytes`] for the gpu table's families: elements of the storage precision,
-    /// the weights of the layout the family reads (the same count in f32 with `wts`).
+    /// Bytes moved (input, the packed weights the family reads, output, residual), for the
+    /// profiler: activations in the storage precision.
     fn store_bytes(&self, gpu: &Gpu, weights: &wgpu::Buffer) -> u64 {
         let outputs = self.y.len() as u64 * (1 + self.residual.is_some() as u64);
         gpu.store_len(self.x.len() as u64 + outputs) + weights.size()

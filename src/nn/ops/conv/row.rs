@@ -176,7 +176,7 @@ pub(super) fn prepare(
         .uniform(&u)
         .bindings(&buffers)
         .groups([(n_inv * n_cb).div_ceil(wg), 1, 1])
-        .cost(2 * problem.macs(), problem.bytes())
+        .cost(2 * problem.macs(), problem.store_bytes(gpu, &problem.w.wts))
         .build()?;
     Ok(vec![d])
 }

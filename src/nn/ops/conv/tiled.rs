@@ -58,7 +58,7 @@ impl ConvKernel for Tiled {
             .bind(4, problem.residual_buffer())
             .bind(5, &problem.y.buffer)
             .groups([(problem.oh * problem.ow).div_ceil(64 * TILED_PIXELS), w.c_out.div_ceil(8), 1])
-            .cost(2 * problem.macs(), problem.bytes())
+            .cost(2 * problem.macs(), problem.store_bytes(gpu, &problem.w.wts))
             .build()?;
         Ok(vec![d])
     }
