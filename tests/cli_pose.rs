@@ -248,22 +248,15 @@ fn saved_detections_give_the_same_poses_as_the_masks_they_hold() {
     let from_dets = run(&["--detections".into(), s(&det_dir)], &dir.join("o2"));
     assert_eq!(from_labels["status"], "ok", "{from_labels}");
     assert_eq!(from_labels["poses"], from_dets["poses"]);
-    let o = bin()
-        .args([
-            "pose",
-            "--color",
-            &s(&f.join("color.png")),
-            "--depth",
-            &s(&f.join("depth.png")),
-            "--camera",
-            &s(&f.join("camera.json")),
-            "--detections",
-            &s(&det_dir.join("a.json")),
-            "--out",
-            &s(&dir.join("o3")),
-        ])
-        .output()
-        .unwrap();
+    // One frame given by its files (not a frames folder), with saved detections.
+    let single = |dets: &Path, out: &Path| {
+        bin()
+            .args(["pose", "--color", &s(&f.join("color.png")), "--depth", &s(&f.join("depth.png"))])
+            .args(["--camera", &s(&f.join("camera.json")), "--detections", &s(dets), "--out", &s(out)])
+            .output()
+            .unwrap()
+    };
+    let o = single(&det_dir.join("a.json"), &dir.join("o3"));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(read_json(&dir.join("o3").join("poses.json"))["poses"], from_labels["poses"]);
     // --conf applies to saved detections: a tapped area at score 0.1 is dropped at the default
@@ -280,22 +273,7 @@ fn saved_detections_give_the_same_poses_as_the_masks_they_hold() {
     assert_eq!(kept["poses"], from_labels["poses"]);
     let small = tapvision::detect::DetectionsJson::new(w / 2, h / 2, &[]);
     std::fs::write(det_dir.join("small.json"), serde_json::to_string(&small).unwrap()).unwrap();
-    let o = bin()
-        .args([
-            "pose",
-            "--color",
-            &s(&f.join("color.png")),
-            "--depth",
-            &s(&f.join("depth.png")),
-            "--camera",
-            &s(&f.join("camera.json")),
-            "--detections",
-            &s(&det_dir.join("small.json")),
-            "--out",
-            &s(&dir.join("o4")),
-        ])
-        .output()
-        .unwrap();
+    let o = single(&det_dir.join("small.json"), &dir.join("o4"));
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(err.contains("small.json") && err.contains("colour image") && err.trim().lines().count() == 1, "{err}");
