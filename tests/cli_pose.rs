@@ -44,6 +44,15 @@ fn write_frame(dir: &Path, seed: u64, drop_class: Option<u32>) {
     std::fs::write(dir.join("labels.txt"), format_yolo_seg(&polys, w, h)).unwrap();
 }
 
+/// `tapvision pose` on the frame written to `f`: its colour image, the depth file `depth` and its
+/// camera; the caller adds the masks' source and `--out`.
+fn pose_frame(f: &Path, depth: &str) -> Command {
+    let mut c = bin();
+    c.args(["pose", "--color"]).arg(f.join("color.png")).arg("--depth").arg(f.join(depth));
+    c.arg("--camera").arg(f.join("camera.json"));
+    c
+}
+
 fn read_json(p: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
 }
@@ -54,19 +63,8 @@ fn single_frame_writes_poses_overlay_and_cloud() {
     let f = dir.join("f");
     write_frame(&f, 11, None);
     let out = dir.join("out");
-    let o = bin()
-        .args(["pose", "--color"])
-        .arg(f.join("color.png"))
-        .arg("--depth")
-        .arg(f.join("depth.png"))
-        .arg("--camera")
-        .arg(f.join("camera.json"))
-        .arg("--labels")
-        .arg(f.join("labels.txt"))
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let o =
+        pose_frame(&f, "depth.png").arg("--labels").arg(f.join("labels.txt")).arg("--out").arg(&out).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let j = read_json(&out.join("poses.json"));
     assert_eq!(j["status"], "ok", "{j}");
@@ -122,56 +120,21 @@ fn bad_input_is_a_one_line_error() {
     let dir = tmp("bad");
     let f = dir.join("f");
     write_frame(&f, 14, None);
-    let run = |args: &[&str]| {
-        let o = bin().args(args).output().unwrap();
+    let run = |c: &mut Command| {
+        let o = c.output().unwrap();
         (o.status.code(), String::from_utf8_lossy(&o.stderr).trim().to_string())
     };
     let s = |p: PathBuf| p.to_string_lossy().into_owned();
-    let (code, err) = run(&[
-        "pose",
-        "--color",
-        &s(f.join("color.png")),
-        "--depth",
-        &s(f.join("nope.png")),
-        "--camera",
-        &s(f.join("camera.json")),
-        "--labels",
-        &s(f.join("labels.txt")),
-        "--out",
-        &s(dir.join("o")),
-    ]);
+    let labels = ["--labels", &s(f.join("labels.txt")), "--out", &s(dir.join("o"))];
+    let (code, err) = run(pose_frame(&f, "nope.png").args(labels));
     assert_eq!(code, Some(1));
     assert!(err.starts_with("error:") && err.contains("nope.png") && err.lines().count() == 1, "{err}");
     // An 8-bit "depth" image.
-    let (code, err) = run(&[
-        "pose",
-        "--color",
-        &s(f.join("color.png")),
-        "--depth",
-        &s(f.join("color.png")),
-        "--camera",
-        &s(f.join("camera.json")),
-        "--labels",
-        &s(f.join("labels.txt")),
-        "--out",
-        &s(dir.join("o")),
-    ]);
+    let (code, err) = run(pose_frame(&f, "color.png").args(labels));
     assert_eq!(code, Some(1));
     assert!(err.contains("16-bit"), "{err}");
     // Missing detector weights: named in a one-line error.
-    let (code, err) = run(&[
-        "pose",
-        "--color",
-        &s(f.join("color.png")),
-        "--depth",
-        &s(f.join("depth.png")),
-        "--camera",
-        &s(f.join("camera.json")),
-        "--weights",
-        "w.safetensors",
-        "--out",
-        &s(dir.join("o")),
-    ]);
+    let (code, err) = run(pose_frame(&f, "depth.png").args(["--weights", "w.safetensors", "--out", &s(dir.join("o"))]));
     assert_eq!(code, Some(1));
     assert!(err.contains("w.safetensors") && err.lines().count() == 1, "{err}");
     std::fs::remove_dir_all(&dir).ok();
@@ -186,22 +149,8 @@ fn weights_run_the_detector_first() {
     write_frame(&f, 14, None);
     let s = |p: PathBuf| p.to_string_lossy().into_owned();
     let weights = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/detect/tiny_seg.safetensors");
-    let o = bin()
-        .args([
-            "pose",
-            "--color",
-            &s(f.join("color.png")),
-            "--depth",
-            &s(f.join("depth.png")),
-            "--camera",
-            &s(f.join("camera.json")),
-            "--weights",
-            &s(weights),
-            "--imgsz",
-            "320",
-            "--out",
-            &s(dir.join("o")),
-        ])
+    let o = pose_frame(&f, "depth.png")
+        .args(["--weights", &s(weights), "--imgsz", "320", "--out", &s(dir.join("o"))])
         .output()
         .unwrap();
     let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("o/poses.json")).unwrap()).unwrap();
@@ -250,11 +199,7 @@ fn saved_detections_give_the_same_poses_as_the_masks_they_hold() {
     assert_eq!(from_labels["poses"], from_dets["poses"]);
     // One frame given by its files (not a frames folder), with saved detections.
     let single = |dets: &Path, out: &Path| {
-        bin()
-            .args(["pose", "--color", &s(&f.join("color.png")), "--depth", &s(&f.join("depth.png"))])
-            .args(["--camera", &s(&f.join("camera.json")), "--detections", &s(dets), "--out", &s(out)])
-            .output()
-            .unwrap()
+        pose_frame(&f, "depth.png").args(["--detections", &s(dets), "--out", &s(out)]).output().unwrap()
     };
     let o = single(&det_dir.join("a.json"), &dir.join("o3"));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
