@@ -2,7 +2,7 @@
 //! the order of [`CONVT_KERNELS`]: [`ConvTRowOctet`] (`convt2x2o` in conv_oct.wgsl),
 //! [`ConvTRowQuad`] (`convt2x2q`) and [`ConvTPixel`] (`convt2x2`, convt.wgsl).
 use super::conv::{octet_plane, ConvShape, QuadUniform, ROW_WORKGROUP_SIZE};
-use super::{bytes_of, check_shape, check_view, model_err};
+use super::{check_shape, check_view, model_err};
 use crate::error::Result;
 use crate::gpu::shader_types::include::quad_acc;
 use crate::gpu::{Dispatch, Gpu, Kernel, KernelTable, Tensor};
@@ -77,7 +77,7 @@ impl ConvTProblem<'_> {
     }
 
     fn bytes(&self, gpu: &Gpu) -> u64 {
-        bytes_of(gpu, self.x.len() as u64 + self.y.len() as u64) + self.w.wts.size()
+        gpu.store_len(self.x.len() as u64 + self.y.len() as u64) + self.w.wts.size()
     }
 }
 

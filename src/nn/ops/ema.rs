@@ -2,7 +2,7 @@
 //! per-channel GroupNorm, shared 3×3 conv, the two channel softmaxes, the cross-spatial
 //! products and the final gating. The two convs run on the conv kernels as grouped convs
 //! (G groups sharing one set of weights, replicated at upload); the rest is `shaders/ema.wgsl`.
-use super::{bytes_of, check_shape, check_view, conv2d, model_err, upload_conv, Act, ConvParams, ConvWeights};
+use super::{check_shape, check_view, conv2d, model_err, upload_conv, Act, ConvParams, ConvWeights};
 use crate::error::Result;
 use crate::gpu::{groups_1d, Dispatch, Gpu, Kernel, KernelTable, Tensor};
 
@@ -135,7 +135,7 @@ pub fn ema(gpu: &Gpu, label: &str, x: &Tensor, w: &EmaWeights, y: &Tensor) -> Re
             .bind(2, &x.buffer)
             .bind(3, &sm)
             .groups([pool_items.div_ceil(64), 1, 1])
-            .cost(2 * cn, bytes_of(gpu, 2 * cn))
+            .cost(2 * cn, gpu.store_len(2 * cn))
             .build()?,
     );
     ds.extend(conv2d(gpu, &format!("{label}.conv1x1"), &pools, &w.c1, None, &gates)?);
@@ -146,7 +146,7 @@ pub fn ema(gpu: &Gpu, label: &str, x: &Tensor, w: &EmaWeights, y: &Tensor) -> Re
             .bind(2, &x.buffer)
             .bind(3, &sm)
             .groups([c, 1, 1])
-            .cost(8 * cn, bytes_of(gpu, 2 * cn))
+            .cost(8 * cn, gpu.store_len(2 * cn))
             .build()?,
     );
     ds.extend(conv2d(gpu, &format!("{label}.conv3x3"), x, &w.c3, None, &x2)?);
@@ -157,7 +157,7 @@ pub fn ema(gpu: &Gpu, label: &str, x: &Tensor, w: &EmaWeights, y: &Tensor) -> Re
             .bind(3, &sm)
             .bind(4, &x2.buffer)
             .groups([w.groups, 1, 1])
-            .cost(cn, bytes_of(gpu, cn))
+            .cost(cn, gpu.store_len(cn))
             .build()?,
     );
     ds.push(
@@ -170,7 +170,7 @@ pub fn ema(gpu: &Gpu, label: &str, x: &Tensor, w: &EmaWeights, y: &Tensor) -> Re
             .bind(4, &x2.buffer)
             .bind(5, &y.buffer)
             .groups(groups_1d(out_items, 64))
-            .cost(12 * cn, bytes_of(gpu, 4 * cn))
+            .cost(12 * cn, gpu.store_len(4 * cn))
             .build()?,
     );
     Ok(ds)

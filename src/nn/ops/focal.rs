@@ -4,7 +4,7 @@
 //! Five dispatches: two depthwise convs with their skip fused (conv.wgsl), the channel
 //! LayerNorm (focal.wgsl), and the MLP as two 1x1 convs (GELU fused into the first; gamma folded
 //! into the second's weights; the block residual fused into its epilogue).
-use super::{bytes_of, check_shape, check_view, conv2d, model_err, upload_conv, Act, ConvParams, ConvWeights};
+use super::{check_shape, check_view, conv2d, model_err, upload_conv, Act, ConvParams, ConvWeights};
 use crate::error::Result;
 use crate::gpu::{groups_1d, Dispatch, Gpu, Kernel, Tensor};
 
@@ -130,7 +130,7 @@ pub fn focal_next(gpu: &Gpu, label: &str, x: &Tensor, w: &FocalWeights, y: &Tens
             .uniform(&u)
             .buffers(&[&s2.buffer, &s1.buffer])
             .groups(groups_1d(plane, 64))
-            .cost(5 * (c * plane) as u64, bytes_of(gpu, 2 * (c * plane) as u64))
+            .cost(5 * (c * plane) as u64, gpu.store_len(2 * (c * plane) as u64))
             .build()?,
     );
     ds.extend(conv2d(gpu, &format!("{label}.pwconv1"), &s1, &w.pw1, None, &hid)?);

@@ -1,5 +1,5 @@
 //! Detect/Segment head decode for one level (`shaders/head.wgsl`).
-use super::{bytes_of, check_view, check_view_in, model_err};
+use super::{check_view, check_view_in, model_err};
 use crate::error::Result;
 use crate::gpu::{Dispatch, Gpu, Kernel, Tensor};
 
@@ -78,7 +78,7 @@ pub fn head_decode(
         .groups([(h * w).div_ceil(64), 1, 1])
         .cost(
             n * (4 * reg_max as u64 * 4 + nc as u64 * 4),
-            bytes_of(gpu, n * (4 * reg_max + nc + nm) as u64) + 4 * n * (4 + nc + nm) as u64,
+            gpu.store_len(n * (4 * reg_max + nc + nm) as u64) + 4 * n * (4 + nc + nm) as u64,
         )
         .build()?;
     Ok(vec![d])

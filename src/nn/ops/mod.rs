@@ -183,9 +183,3 @@ fn check_shape_in(label: &str, what: &str, t: &Tensor, want: [u32; 3], elem_byte
     }
     check_view_in(label, what, t, elem_bytes)
 }
-
-/// Bytes moved by `elements` stored activations (the storage precision's size), for the
-/// profiler's GB/s.
-fn bytes_of(gpu: &Gpu, elements: u64) -> u64 {
-    gpu.store_len(elements)
-}

@@ -1,5 +1,5 @@
 //! Data-movement ops: max-pool, nearest upsample, copy (`shaders/resample.wgsl`).
-use super::{bytes_of, check_shape, check_shape_in, check_view, check_view_in, model_err};
+use super::{check_shape, check_shape_in, check_view, check_view_in, model_err};
 use crate::error::Result;
 use crate::gpu::{groups_1d, Dispatch, Gpu, Kernel, KernelTable, Tensor};
 
@@ -31,7 +31,7 @@ fn kernel<'a>(
     y: &'a Tensor,
     flops: u64,
 ) -> Kernel<'a> {
-    let bytes = bytes_of(gpu, x.len() as u64 + y.len() as u64);
+    let bytes = gpu.store_len(x.len() as u64 + y.len() as u64);
     // The copy and the quad kernels are flat over `u.n` items; the per-element maxpool and
     // upsample take a (column, row, channel) grid.
     let groups = match entry {
