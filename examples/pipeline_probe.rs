@@ -3,6 +3,8 @@
 //! [K=V,K=V ...]...`. SHADER is a family of `shaders/` (`conv_oct`, includes expanded as the
 //! engine does) or a path to a `.wgsl` file, e.g. one written with `--dump FILE` and edited, to
 //! try a change without rebuilding. Each constant set is created in turn (`--repeat N` times).
+//! `--dispatch` (families only) also times the first dispatch, where lavapipe compiles the
+//! machine code: run it with `MESA_SHADER_CACHE_DISABLE=true` to time that compile.
 use std::time::Instant;
 use tapvision::gpu::{shader_source_for, Gpu};
 
@@ -16,9 +18,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let dump = take_opt(&mut args, "--dump");
     let repeat: usize = take_opt(&mut args, "--repeat").map(|v| v.parse()).transpose()?.unwrap_or(1);
-    let [shader, entry, sets @ ..] = args.as_slice() else {
-        return Err("usage: pipeline_probe SHADER ENTRY [K=V,...]... [--repeat N] [--dump FILE]".into());
+    let dispatch = match args.iter().position(|a| a == "--dispatch") {
+        Some(i) => {
+            args.remove(i);
+            true
+        }
+        None => false,
     };
+    let [shader, entry, sets @ ..] = args.as_slice() else {
+        return Err("usage: pipeline_probe SHADER ENTRY [K=V,...]... [--repeat N] [--dump FILE] [--dispatch]".into());
+    };
+    if dispatch && shader.ends_with(".wgsl") {
+        return Err("--dispatch takes a family of shaders/, not a .wgsl file".into());
+    }
     let gpu = Gpu::new()?;
     let src = if shader.ends_with(".wgsl") {
         std::fs::read_to_string(shader)?
@@ -55,6 +67,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 cache: None,
             });
             eprintln!("create {:8.1} ms  {entry}[{set}]", t.elapsed().as_secs_f64() * 1e3);
+            if dispatch {
+                // The engine's own pipeline (created again, through its cache), then its
+                // first dispatch: the machine-code compile, or a shader cache hit.
+                gpu.pipeline(shader, entry, &constants)?;
+                let t = Instant::now();
+                gpu.compile_pipeline(shader, entry, &constants)?;
+                eprintln!("first dispatch {:8.1} ms  {entry}[{set}]", t.elapsed().as_secs_f64() * 1e3);
+            }
         }
     }
     Ok(())

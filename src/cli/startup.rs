@@ -96,6 +96,15 @@ impl Startup {
             ),
             None => eprintln!("  pipeline cache: off"),
         }
+        for c in &st.compile_ahead {
+            eprintln!(
+                "  {:9.1} ms  compile ahead: {} pipelines on this device and {} helpers{}",
+                c.ms,
+                c.pipelines,
+                c.helpers,
+                c.note.as_deref().map(|n| format!(" ({n})")).unwrap_or_default()
+            );
+        }
         let mut ev = st.events;
         ev.sort_by(|a, b| b.ms.total_cmp(&a.ms));
         for e in ev.iter().take(self.trace) {

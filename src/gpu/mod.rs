@@ -13,6 +13,7 @@
 //!   into an encoder, so a whole forward pass is one submit.
 //! - [`Gpu::read_f32`] / [`Gpu::read_u32`] copy a buffer back (tests, CLI); hot paths keep their
 //!   own persistent staging buffers through [`Readback`].
+mod compile_ahead;
 mod device_table;
 mod kernel;
 pub mod pipeline_cache;
@@ -23,6 +24,7 @@ pub mod startup;
 mod tensor;
 mod wgsl_include;
 
+pub use compile_ahead::CompileAhead;
 pub use device_table::{
     choose_table, has_f16_variant, load_store_bytes, store_bytes, store_variant, GpuOptions, KernelTable, Precision,
     STORE_F32,
@@ -57,6 +59,11 @@ pub struct Gpu {
     allocated: Arc<AllocCounter>,
     startup: Arc<startup::Recorder>,
     disk_cache: Option<Arc<pipeline_cache::DiskPipelineCache>>,
+    /// What this context was opened with (a helper device for [`Gpu::compile_ahead`] opens the
+    /// same adapter the same way).
+    opts: GpuOptions,
+    /// Every pipeline created, in creation order, with its creation time in ms.
+    created: Arc<Mutex<Vec<(PipelineKey, f64)>>>,
 }
 
 /// One cache entry, filled by the first thread that asks for it; the others wait on its lock
@@ -87,7 +94,7 @@ pub struct AllocStats {
     pub bytes: u64,
 }
 
-#[derive(Clone, PartialEq, Eq, Hash)]
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
 struct PipelineKey {
     family: String,
     entry: String,
@@ -218,6 +225,8 @@ impl Gpu {
             allocated: Default::default(),
             startup: Default::default(),
             disk_cache,
+            opts: opts.clone(),
+            created: Default::default(),
         })
     }
 
@@ -317,6 +326,12 @@ impl Gpu {
         self.disk_cache.as_ref().map_or(Ok(0), |c| c.save())
     }
 
+    /// The WGSL this device compiles for `shaders/<family>.wgsl`: includes expanded, its
+    /// preprocessor flags applied, in the storage precision.
+    fn module_source(&self, family: &str) -> Result<String> {
+        store_variant(family, shader_source_for(family, &self.shader_flags())?, self.precision)
+    }
+
     fn module(&self, family: &str) -> Result<wgpu::ShaderModule> {
         let slot = slot(&self.modules, family.to_string());
         let mut entry = slot.lock().unwrap_or_else(|e| e.into_inner());
@@ -324,7 +339,7 @@ impl Gpu {
             return Ok(m.clone());
         }
         let t0 = std::time::Instant::now();
-        let src = store_variant(family, shader_source_for(family, &self.shader_flags())?, self.precision)?;
+        let src = self.module_source(family)?;
         // Every kernel guards its own indices; naga's extra bounds checks cost a lot on lavapipe.
         // TAPVISION_CHECKED_SHADERS=1 turns them back on for debugging.
         let checked = std::env::var("TAPVISION_CHECKED_SHADERS").is_ok_and(|v| v == "1");
@@ -354,7 +369,7 @@ impl Gpu {
             entry: entry.into(),
             constants: constants.iter().map(|(k, v)| (k.to_string(), v.to_bits())).collect(),
         };
-        let slot = slot(&self.pipelines, key);
+        let slot = slot(&self.pipelines, key.clone());
         let mut cached = slot.lock().unwrap_or_else(|e| e.into_inner());
         if let Some(p) = cached.as_ref() {
             self.startup.reused();
@@ -383,6 +398,7 @@ impl Gpu {
             startup::CreateKind::Pipeline,
             t0.elapsed(),
         );
+        self.created.lock().unwrap_or_else(|e| e.into_inner()).push((key, t0.elapsed().as_secs_f64() * 1e3));
         *cached = Some(pipeline.clone());
         Ok(pipeline)
     }

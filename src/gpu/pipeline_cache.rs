@@ -33,7 +33,7 @@ pub fn cache_dir_from_env() -> Option<PathBuf> {
 
 /// FNV-1a, 64 bit: stable across Rust versions and builds (unlike `DefaultHasher`), which a
 /// key written to disk needs.
-fn fnv64(parts: &[&[u8]]) -> u64 {
+pub(super) fn fnv64(parts: &[&[u8]]) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     for p in parts {
         for b in p.iter() {

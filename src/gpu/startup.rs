@@ -32,12 +32,15 @@ pub struct StartupStats {
     /// `Gpu::pipeline` calls answered by a pipeline made earlier in this process.
     pub pipeline_reuses: u64,
     pub events: Vec<CreateEvent>,
+    /// Every [`super::Gpu::compile_ahead`] that compiled something or could not run.
+    pub compile_ahead: Vec<super::CompileAhead>,
 }
 
 #[derive(Default)]
 pub(super) struct Recorder {
     events: Mutex<Vec<CreateEvent>>,
     reuses: std::sync::atomic::AtomicU64,
+    compile_ahead: Mutex<Vec<super::CompileAhead>>,
 }
 
 impl Recorder {
@@ -45,6 +48,10 @@ impl Recorder {
         let ev = CreateEvent { name, kind, ms: took.as_secs_f64() * 1e3 };
         // A poisoned lock only means another thread panicked mid-push; the list is still valid.
         self.events.lock().unwrap_or_else(|e| e.into_inner()).push(ev);
+    }
+
+    pub(super) fn compiled_ahead(&self, report: super::CompileAhead) {
+        self.compile_ahead.lock().unwrap_or_else(|e| e.into_inner()).push(report);
     }
 
     pub(super) fn reused(&self) {
@@ -62,6 +69,7 @@ impl Recorder {
             pipeline_ms: sum(CreateKind::Pipeline),
             pipeline_reuses: self.reuses.load(std::sync::atomic::Ordering::Relaxed),
             events,
+            compile_ahead: self.compile_ahead.lock().unwrap_or_else(|e| e.into_inner()).clone(),
         }
     }
 }

@@ -179,6 +179,9 @@ impl Network {
         }
         if !self.sessions.contains_key(&(h, w)) {
             let s = self.build_session(h, w)?;
+            // On lavapipe the pipelines are compiled at their first dispatch, one after
+            // another; compiled ahead, the first forward pass finds them ready.
+            self.gpu.compile_ahead();
             self.sessions.insert((h, w), s);
         }
         Ok(&self.sessions[&(h, w)])
