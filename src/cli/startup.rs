@@ -98,10 +98,11 @@ impl Startup {
         }
         for c in &st.compile_ahead {
             eprintln!(
-                "  {:9.1} ms  compile ahead: {} pipelines on this device and {} helpers{}",
+                "  {:9.1} ms  compile ahead: {} pipelines on this device and {} helper device{}{}",
                 c.ms,
                 c.pipelines,
                 c.helpers,
+                if c.helpers == 1 { "" } else { "s" },
                 c.note.as_deref().map(|n| format!(" ({n})")).unwrap_or_default()
             );
         }
