@@ -66,6 +66,14 @@ fn compiles_each_new_pipeline_once_into_the_drivers_cache() {
     let r = gpu.compile_ahead();
     assert_eq!((r.pipelines, r.note), (1, None));
 
+    // Mesa's cache emptied (its folder removed): the record no longer holds, so everything
+    // this context created is compiled again.
+    let created = 2;
+    std::fs::remove_dir_all(&mesa).unwrap();
+    std::fs::create_dir_all(&mesa).unwrap();
+    let r = gpu.compile_ahead();
+    assert_eq!((r.pipelines, r.note), (created, None));
+
     // Off when asked.
     std::env::set_var("TAPVISION_COMPILE_AHEAD", "off");
     gpu.pipeline("resample", "maxpool_quad", &[("POOL_K", 9.0)]).unwrap();

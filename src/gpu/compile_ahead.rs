@@ -15,8 +15,8 @@
 //! It runs only where it pays: a CPU adapter, Mesa's shader cache on, and pipelines this
 //! driver and shader cache folder have not compiled before. A record in tapvision's cache
 //! folder (`compiled-<adapter, driver and build>-<shader cache folder>.txt`) lists the
-//! pipelines compiled ahead so far, so a warm start skips it; without a tapvision cache folder
-//! it is off. `TAPVISION_COMPILE_AHEAD=off` turns it off, `=N` sets the helper devices.
+//! pipelines compiled ahead so far, so a warm start skips it (and is ignored when Mesa's cache
+//! folder holds no shader: emptied since); without a tapvision cache folder it is off. `TAPVISION_COMPILE_AHEAD=off` turns it off, `=N` sets the helper devices.
 //!
 //! Measured in docs/benchmarks.md ("Start-up"); why in docs/engine.md.
 use super::pipeline_cache::{cache_key, fnv64};
@@ -59,6 +59,25 @@ fn mesa_cache_on() -> bool {
     !matches!(off.as_deref(), Ok("1") | Ok("true") | Ok("y") | Ok("yes"))
 }
 
+/// Mesa's shader cache folder: `$MESA_SHADER_CACHE_DIR/mesa_shader_cache`, else
+/// `$XDG_CACHE_HOME/mesa_shader_cache`, else `~/.cache/mesa_shader_cache`.
+fn mesa_cache_dir() -> Option<PathBuf> {
+    let var = |k: &str| std::env::var_os(k).filter(|v| !v.is_empty()).map(PathBuf::from);
+    let base = var("MESA_SHADER_CACHE_DIR")
+        .or_else(|| var("XDG_CACHE_HOME"))
+        .or_else(|| var("HOME").map(|h| h.join(".cache")))?;
+    Some(base.join("mesa_shader_cache"))
+}
+
+/// Whether Mesa's cache holds any compiled shader (a file in one of its hash folders; its
+/// `index` file alone is what a new, empty cache has).
+fn mesa_cache_has_entries(dir: &Path) -> bool {
+    let Ok(rd) = std::fs::read_dir(dir) else { return false };
+    rd.flatten()
+        .filter(|e| e.file_type().is_ok_and(|t| t.is_dir()))
+        .any(|d| std::fs::read_dir(d.path()).is_ok_and(|mut files| files.next().is_some()))
+}
+
 /// The identity of Mesa's shader cache folder, from the variables that choose it.
 fn mesa_cache_identity() -> u64 {
     let vars = ["MESA_SHADER_CACHE_DIR", "MESA_GLSL_CACHE_DIR", "XDG_CACHE_HOME", "HOME"];
@@ -84,8 +103,10 @@ struct Record {
 impl Record {
     fn open(dir: &Path, info: &wgpu::AdapterInfo) -> Record {
         let path = dir.join(format!("compiled-{}-{:016x}.txt", cache_key(info), mesa_cache_identity()));
-        // A missing or unreadable record only means compiling ahead again.
-        let text = std::fs::read_to_string(&path).unwrap_or_default();
+        // A missing or unreadable record only means compiling ahead again; so does an emptied
+        // Mesa cache (what the record lists is no longer there).
+        let emptied = mesa_cache_dir().is_some_and(|d| !mesa_cache_has_entries(&d));
+        let text = if emptied { String::new() } else { std::fs::read_to_string(&path).unwrap_or_default() };
         let done = text.lines().filter_map(|l| u64::from_str_radix(l.trim(), 16).ok()).collect();
         Record { path, done }
     }
