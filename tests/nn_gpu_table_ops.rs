@@ -36,7 +36,10 @@ use harness::{assert_close, gpu_table, read, run, stored, Rng};
 
 #[path = "common/op_refs.rs"]
 mod op_refs;
-use op_refs::{convt_ref, ema_ref, focal_ref, head_ref, maxpool_ref, upsample2_ref, values, Bounded, Rounding};
+use op_refs::{
+    convt_ref, ema_ref, ema_tensors, focal_ref, head_ref, maxpool_ref, random_ema, upsample2_ref, values, Bounded,
+    Rounding,
+};
 
 /// Every dispatch is a gpu-table kernel: no lavapipe quad (`…q`, `…q8`, `…_q`) or octet
 /// (`…o`, `…o8`) entry; and the non-conv one among them ends with `entry` where given.
@@ -424,25 +427,8 @@ fn focal_next_f16() {
 /// channels 0..c of another with a sentinel channel after.
 fn ema_case(g: &Gpu, seed: u64, c: usize, cg: usize, h: usize, w: usize) {
     let prec = g.precision();
-    let mut rng = Rng::new(seed);
-    let x = stored(&rng.vec(c * h * w, -1.0, 2.0), prec);
-    let v = [
-        rng.vec(cg, 0.5, 1.5),
-        rng.vec(cg, -0.5, 0.5),
-        stored(&rng.vec(cg * cg, -0.8, 0.8), prec),
-        rng.vec(cg, -0.3, 0.3),
-        stored(&rng.vec(cg * cg * 9, -0.4, 0.4), prec),
-        rng.vec(cg, -0.3, 0.3),
-    ];
-    let t = ops::EmaTensors {
-        c: c as u32,
-        gn_w: &v[0],
-        gn_b: &v[1],
-        conv1x1_w: &v[2],
-        conv1x1_b: &v[3],
-        conv3x3_w: &v[4],
-        conv3x3_b: &v[5],
-    };
+    let (x, v) = random_ema(&mut Rng::new(seed), c, cg, h, w, |v| stored(&v, prec));
+    let t = ema_tensors(c, &v);
     let rounding = if prec == Precision::F16 { Rounding::F16 } else { Rounding::EXACT };
     let want = ema_ref(&x, c, h, w, &t, &rounding);
     let ew = ops::upload_ema(g, "m.21", &t).unwrap();

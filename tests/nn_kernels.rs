@@ -21,7 +21,7 @@ use harness::{assert_close, read, run, Rng};
 
 #[path = "common/op_refs.rs"]
 mod op_refs;
-use op_refs::{convt_ref, ema_ref, focal_ref, head_ref, maxpool_ref, values, Rounding};
+use op_refs::{convt_ref, ema_ref, ema_tensors, focal_ref, head_ref, maxpool_ref, random_ema, values, Rounding};
 
 fn gpu() -> Gpu {
     Gpu::new().expect("a Vulkan adapter (install mesa-vulkan-drivers)")
@@ -836,25 +836,8 @@ fn ema_case(g: &Gpu, seed: u64, c: usize, cg: usize, h: usize, w: usize) {
 /// An EMA case with the input at channel `x_ch` of a larger buffer; checks that the quad kernels
 /// run where the rows are whole quads at quad offsets, the per-element ones elsewhere.
 fn ema_case_at(g: &Gpu, seed: u64, c: usize, cg: usize, h: usize, w: usize, x_ch: usize) {
-    let mut rng = Rng::new(seed);
-    let x = rng.vec(c * h * w, -1.0, 2.0);
-    let v = [
-        rng.vec(cg, 0.5, 1.5),
-        rng.vec(cg, -0.5, 0.5),
-        rng.vec(cg * cg, -0.8, 0.8),
-        rng.vec(cg, -0.3, 0.3),
-        rng.vec(cg * cg * 9, -0.4, 0.4),
-        rng.vec(cg, -0.3, 0.3),
-    ];
-    let t = ops::EmaTensors {
-        c: c as u32,
-        gn_w: &v[0],
-        gn_b: &v[1],
-        conv1x1_w: &v[2],
-        conv1x1_b: &v[3],
-        conv3x3_w: &v[4],
-        conv3x3_b: &v[5],
-    };
+    let (x, v) = random_ema(&mut Rng::new(seed), c, cg, h, w, |v| v);
+    let t = ema_tensors(c, &v);
     let want = values(&ema_ref(&x, c, h, w, &t, &Rounding::EXACT));
     let ew = ops::upload_ema(g, "m.21", &t).unwrap();
     assert_eq!((ew.groups as usize, ew.cg as usize), (c / cg, cg));

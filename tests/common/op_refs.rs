@@ -11,6 +11,7 @@
 #![allow(dead_code)] // each test uses the part it needs
 
 use crate::conv_ref::{act64, conv_ref};
+use crate::harness::Rng;
 use std::ops::{Add, Div, Mul, Sub};
 use tapvision::nn::ops::{Act, ConvParams, EmaTensors, FocalTensors};
 
@@ -412,4 +413,40 @@ pub fn ema_ref(x: &[f32], c: usize, h: usize, w: usize, t: &EmaTensors, r: &Roun
         }
     }
     out
+}
+
+/// A random EMA case on `c` channels in groups of `cg`: the input (c·h·w values) and the six
+/// weight tensors in [`EmaTensors`] order. `store` is applied to what the kernels keep in the
+/// storage precision (the input and the two conv weights).
+pub fn random_ema(
+    rng: &mut Rng,
+    c: usize,
+    cg: usize,
+    h: usize,
+    w: usize,
+    store: impl Fn(Vec<f32>) -> Vec<f32>,
+) -> (Vec<f32>, [Vec<f32>; 6]) {
+    let x = store(rng.vec(c * h * w, -1.0, 2.0));
+    let v = [
+        rng.vec(cg, 0.5, 1.5),
+        rng.vec(cg, -0.5, 0.5),
+        store(rng.vec(cg * cg, -0.8, 0.8)),
+        rng.vec(cg, -0.3, 0.3),
+        store(rng.vec(cg * cg * 9, -0.4, 0.4)),
+        rng.vec(cg, -0.3, 0.3),
+    ];
+    (x, v)
+}
+
+/// The [`EmaTensors`] view of [`random_ema`]'s weights.
+pub fn ema_tensors(c: usize, v: &[Vec<f32>; 6]) -> EmaTensors<'_> {
+    EmaTensors {
+        c: c as u32,
+        gn_w: &v[0],
+        gn_b: &v[1],
+        conv1x1_w: &v[2],
+        conv1x1_b: &v[3],
+        conv3x3_w: &v[4],
+        conv3x3_b: &v[5],
+    }
 }
