@@ -46,10 +46,11 @@ pub struct CompileAhead {
 /// The helper devices `TAPVISION_COMPILE_AHEAD` asks for: `None` when it is off.
 fn helpers_from_env() -> Option<usize> {
     let spare = std::thread::available_parallelism().map_or(1, |n| n.get()).saturating_sub(1).min(MAX_HELPERS);
-    match std::env::var("TAPVISION_COMPILE_AHEAD").as_deref() {
-        Ok("off") | Ok("0") => None,
-        Ok(v) if !v.is_empty() => v.parse::<usize>().ok().map(|n| n.min(MAX_HELPERS)),
-        _ => Some(spare),
+    match std::env::var("TAPVISION_COMPILE_AHEAD").map(|v| v.to_lowercase()).as_deref() {
+        Ok("off") | Ok("0") | Ok("false") | Ok("no") => None,
+        // A count sets the helpers; anything else (`on`, empty) means the default.
+        Ok(v) => Some(v.parse::<usize>().map_or(spare, |n| n.min(MAX_HELPERS))),
+        Err(_) => Some(spare),
     }
 }
 
