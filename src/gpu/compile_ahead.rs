@@ -19,7 +19,7 @@
 //! folder holds no shader: emptied since); without a tapvision cache folder it is off. `TAPVISION_COMPILE_AHEAD=off` turns it off, `=N` sets the helper devices.
 //!
 //! Measured in docs/benchmarks.md ("Start-up"); why in docs/engine.md.
-use super::pipeline_cache::{cache_key, fnv64};
+use super::pipeline_cache::{cache_key, fnv64, user_cache_dir};
 use super::{Gpu, GpuOptions, PipelineKey};
 use crate::error::{Error, Result};
 use std::collections::{HashSet, VecDeque};
@@ -60,13 +60,11 @@ fn mesa_cache_on() -> bool {
     !matches!(off.as_deref(), Ok("1") | Ok("true") | Ok("y") | Ok("yes"))
 }
 
-/// Mesa's shader cache folder: `$MESA_SHADER_CACHE_DIR/mesa_shader_cache`, else
-/// `$XDG_CACHE_HOME/mesa_shader_cache`, else `~/.cache/mesa_shader_cache`.
+/// Mesa's shader cache folder: `$MESA_SHADER_CACHE_DIR/mesa_shader_cache` (or the older
+/// `MESA_GLSL_CACHE_DIR`), else `mesa_shader_cache` in the user's cache folder.
 fn mesa_cache_dir() -> Option<PathBuf> {
     let var = |k: &str| std::env::var_os(k).filter(|v| !v.is_empty()).map(PathBuf::from);
-    let base = var("MESA_SHADER_CACHE_DIR")
-        .or_else(|| var("XDG_CACHE_HOME"))
-        .or_else(|| var("HOME").map(|h| h.join(".cache")))?;
+    let base = var("MESA_SHADER_CACHE_DIR").or_else(|| var("MESA_GLSL_CACHE_DIR")).or_else(user_cache_dir)?;
     Some(base.join("mesa_shader_cache"))
 }
 
@@ -79,11 +77,10 @@ fn mesa_cache_has_entries(dir: &Path) -> bool {
         .any(|d| std::fs::read_dir(d.path()).is_ok_and(|mut files| files.next().is_some()))
 }
 
-/// The identity of Mesa's shader cache folder, from the variables that choose it.
+/// The identity of Mesa's shader cache folder, for the record's name.
 fn mesa_cache_identity() -> u64 {
-    let vars = ["MESA_SHADER_CACHE_DIR", "MESA_GLSL_CACHE_DIR", "XDG_CACHE_HOME", "HOME"];
-    let vals: Vec<String> = vars.iter().map(|v| std::env::var(v).unwrap_or_default()).collect();
-    fnv64(&vals.iter().map(|v| v.as_bytes()).collect::<Vec<_>>())
+    let dir = mesa_cache_dir().unwrap_or_default();
+    fnv64(&[dir.as_os_str().as_encoded_bytes()])
 }
 
 fn key_hash(k: &PipelineKey) -> u64 {

@@ -23,12 +23,17 @@ pub fn cache_dir_from_env() -> Option<PathBuf> {
     match std::env::var_os("TAPVISION_PIPELINE_CACHE") {
         Some(v) if v == "off" || v == "0" => None,
         Some(v) if !v.is_empty() => Some(PathBuf::from(v)),
-        _ => std::env::var_os("XDG_CACHE_HOME")
-            .filter(|v| !v.is_empty())
-            .map(PathBuf::from)
-            .or_else(|| std::env::var_os("HOME").filter(|v| !v.is_empty()).map(|h| Path::new(&h).join(".cache")))
-            .map(|d| d.join("tapvision")),
+        _ => user_cache_dir().map(|d| d.join("tapvision")),
     }
+}
+
+/// The user's cache folder: `$XDG_CACHE_HOME`, else `~/.cache` (also where Mesa keeps its
+/// shader cache by default).
+pub(super) fn user_cache_dir() -> Option<PathBuf> {
+    std::env::var_os("XDG_CACHE_HOME")
+        .filter(|v| !v.is_empty())
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").filter(|v| !v.is_empty()).map(|h| Path::new(&h).join(".cache")))
 }
 
 /// FNV-1a, 64 bit: stable across Rust versions and builds (unlike `DefaultHasher`), which a
