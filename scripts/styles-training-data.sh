@@ -6,17 +6,23 @@
 # data.yaml over all three.
 #
 #   bash scripts/styles-training-data.sh OUT      (needs target/release/tapvision and .venv)
+#
+# N_ALL, N_KINECT and N_CLASSIC change the three counts (scripts/gpu-train.sh renders more);
+# TAPVISION and PYTHON name another engine binary and Python. The three sets render in parallel.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:?usage: styles-training-data.sh OUT}
-T=./target/release/tapvision
-PY=.venv/bin/python
+source scripts/data-common.sh
+N_ALL=${N_ALL:-500}
+N_KINECT=${N_KINECT:-160}
+N_CLASSIC=${N_CLASSIC:-240}
 mkdir -p "$OUT"
 OUT=$(cd "$OUT" && pwd)
-[ -d "$OUT/dsA" ] || nice "$T" synth --out "$OUT/dsA" --count 500 --seed 101 --size 640x360 --styles all --split 0.96
-[ -d "$OUT/dsB" ] || nice "$T" synth --out "$OUT/dsB" --count 160 --seed 102 --size 1920x1080 --styles all --split 0.95
-[ -d "$OUT/dsC" ] || nice "$T" synth --out "$OUT/dsC" --count 240 --seed 103 --size 640x360 --styles classic --split 0.95
-nice "$PY" - "$OUT/dsB" "$OUT/dsB640" <<'PY'
+[ -d "$OUT/dsA" ] || nice "$T" synth --out "$OUT/dsA" --count "$N_ALL" --seed 101 --size 640x360 --styles all --split 0.96 &
+[ -d "$OUT/dsB" ] || nice "$T" synth --out "$OUT/dsB" --count "$N_KINECT" --seed 102 --size 1920x1080 --styles all --split 0.95 &
+[ -d "$OUT/dsC" ] || nice "$T" synth --out "$OUT/dsC" --count "$N_CLASSIC" --seed 103 --size 640x360 --styles classic --split 0.95 &
+wait_all
+[ -d "$OUT/dsB640" ] || nice "$PY" - "$OUT/dsB" "$OUT/dsB640" <<'PY'
 import shutil, sys
 from pathlib import Path
 from PIL import Image
@@ -30,8 +36,9 @@ for split in ("train", "val"):
 shutil.copy(src / "data.yaml", dst / "data.yaml")
 PY
 for d in dsA dsB640 dsC; do
-    (cd python && nice "../$PY" -m tapvision_train crops --data "$OUT/$d/data.yaml" --out "$OUT/c_$d" --size 384 --seed 0)
+    [ -d "$OUT/c_$d" ] || (cd python && nice "$PY" -m tapvision_train crops --data "$OUT/$d/data.yaml" --out "$OUT/c_$d" --size 384 --seed 0) &
 done
+wait_all
 cat > "$OUT/mix.yaml" <<YAML
 train: [$OUT/c_dsA/images/train, $OUT/c_dsB640/images/train, $OUT/c_dsC/images/train]
 val: [$OUT/c_dsA/images/val, $OUT/c_dsB640/images/val]
