@@ -1,0 +1,91 @@
+"""scripts/gpu-train-bundle.sh and scripts/gpu-train.sh --dry-run: the GPU training path, taken on
+the CPU with a few frames (docs/training-on-a-gpu.md). The bundle is built as for a GPU machine
+(stripped engine binary, the pinned ultralytics wheels from PyPI); the dry run installs those
+wheels with --no-deps, renders, crops, fine-tunes both runs for one epoch with polars made
+unimportable, exports, and checks that the engine reads what it exported."""
+
+from __future__ import annotations
+
+import json
+import lzma
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from tapvision_train.weights import load_weights
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def sh(*args: str, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run(["bash", *args], cwd=REPO, capture_output=True, text=True, timeout=900, **kw)
+
+
+@pytest.fixture(scope="module")
+def bundle(tmp_path_factory) -> Path:
+    b = tmp_path_factory.mktemp("gpu-train") / "bundle"
+    r = sh("scripts/gpu-train-bundle.sh", str(b))
+    assert r.returncode == 0, r.stderr
+    return b
+
+
+def test_bundle_holds_binary_and_pinned_wheels(bundle):
+    manifest = json.loads((bundle / "manifest.json").read_text())
+    assert manifest["schema"] == "tapvision-gpu-train-bundle/1"
+    pins = dict(line.strip().split("==") for line in open(REPO / "python" / "constraints.txt") if "==" in line)
+    assert manifest["ultralytics"] == pins["ultralytics"]
+    wheels = sorted(p.name for p in (bundle / "wheels").iterdir())
+    assert wheels == [f"ultralytics-{pins['ultralytics']}-py3-none-any.whl",
+                      f"ultralytics_thop-{pins['ultralytics-thop']}-py3-none-any.whl"]
+    with lzma.open(bundle / "tapvision.xz") as f:
+        assert f.read(4) == b"\x7fELF"
+    # An existing bundle folder is never overwritten.
+    r = sh("scripts/gpu-train-bundle.sh", str(bundle))
+    assert r.returncode == 2 and "not empty" in r.stderr
+
+
+def test_dry_run_trains_exports_and_the_engine_reads_it(bundle, tmp_path):
+    out = tmp_path / "out"
+    bundled, _ = load_weights(REPO / "models" / "yolov8n-rubber.safetensors")
+    r = sh("scripts/gpu-train.sh", "--out", str(out), "--bundle", str(bundle), "--dry-run", "--python", sys.executable)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["ok"] is True and summary["dry_run"] is True
+    assert set(summary["runs"]) == {"styles", "no-background"}
+    assert sorted(p.name for p in out.iterdir()) == [
+        "gpu-train.log", "results-no-background.csv", "results-styles.csv", "summary.json",
+        "yolov8n-rubber-no-background.safetensors", "yolov8n-rubber-styles.safetensors"]
+    for name in ("styles", "no-background"):
+        w = out / f"yolov8n-rubber-{name}.safetensors"
+        tensors, meta = load_weights(w)
+        assert json.loads(meta["names"]) == ["tapped_area", "trunk", "start_area", "end_area"]
+        assert tensors.keys() == bundled.keys()
+        assert any(not torch.equal(tensors[k], bundled[k]) for k in bundled)  # the epoch changed it
+        assert len((out / f"results-{name}.csv").read_text().splitlines()) == 2  # header and one epoch
+
+
+def test_refusals_and_failures_are_visible(bundle, tmp_path):
+    used = tmp_path / "used"
+    used.mkdir()
+    (used / "keep.txt").write_text("mine")
+    r = sh("scripts/gpu-train.sh", "--out", str(used), "--bundle", str(bundle), "--dry-run")
+    assert r.returncode == 2 and "not empty" in r.stderr
+    assert (used / "keep.txt").read_text() == "mine"
+    r = sh("scripts/gpu-train.sh", "--out", str(tmp_path / "o1"), "--bundle", str(tmp_path / "none"), "--dry-run")
+    assert r.returncode == 2 and "gpu-train-bundle.sh" in r.stderr
+    r = sh("scripts/gpu-train.sh", "--out", str(tmp_path / "o2"), "--bundle", str(bundle), "--runs", "styles,x")
+    assert r.returncode == 2 and "unknown run 'x'" in r.stderr
+    # A binary whose synth fails: the run stops with status 1 and says where.
+    broken = tmp_path / "broken"
+    shutil.copytree(bundle, broken)
+    with lzma.open(broken / "tapvision.xz", "wb") as f:
+        f.write(b'#!/bin/sh\n[ "$1" = --version ] && echo "tapvision broken" && exit 0\necho "synth failed" >&2\nexit 3\n')
+    out = tmp_path / "o3"
+    r = sh("scripts/gpu-train.sh", "--out", str(out), "--bundle", str(broken), "--dry-run", "--python", sys.executable)
+    assert r.returncode == 1, r.stdout + r.stderr
+    log = (out / "gpu-train.log").read_text()
+    assert "rendering the training sets failed" in log and "synth failed" in log

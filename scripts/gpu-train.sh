@@ -1,0 +1,178 @@
+#!/usr/bin/env bash
+# Retrain YOLOv8n-rubber on randomised frames on one GPU, inside a fixed wall-clock budget, from
+# this repository and the bundle of scripts/gpu-train-bundle.sh (docs/training-on-a-gpu.md).
+#
+#   bash scripts/gpu-train.sh --out DIR [--bundle .gpu-train] [--minutes 9] [--held-out background]
+#                             [--runs styles,held-out] [--python python3] [--dry-run]
+#
+# On the GPU machine it renders the training sets with the bundled engine binary
+# (scripts/styles-training-data.sh for the candidate bundled model, scripts/held-out-family-data.sh
+# for the held-out-family protocol), cuts them to native-scale crops and fine-tunes the bundled
+# model on each set, both runs at once on the one GPU, each with half the CPU cores for its data
+# loader and the time left before the deadline. DIR receives, and nothing else:
+#   yolov8n-rubber-styles.safetensors      every style family + classic (the candidate bundled model)
+#   yolov8n-rubber-no-FAMILY.safetensors   every family but FAMILY + classic (held-out protocol)
+#   results-styles.csv, results-no-FAMILY.csv   ultralytics' per-epoch metrics
+#   gpu-train.log, summary.json            what ran, for how long, and how each run ended
+# Evaluate the weights with scripts/eval-heldout.sh on the sets the protocol names.
+#
+# --dry-run runs the same steps on the CPU with a few frames, tiny images and one epoch (under a
+# minute on two cores): the check that the path works before a GPU machine is spent on it.
+# Exit status: 0 when every run exported its weights, 1 when a run or a step failed, 2 on bad
+# arguments.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+REPO=$PWD
+usage() { sed -n '4,5p' "$0" | sed 's/^# *//' >&2; exit 2; }
+OUT="" BUNDLE=.gpu-train MINUTES=9 HELD=background RUNS=styles,held-out PY="" DRY=0
+while [ $# -gt 0 ]; do
+    case $1 in
+        --out) OUT=${2:?}; shift 2 ;;
+        --bundle) BUNDLE=${2:?}; shift 2 ;;
+        --minutes) MINUTES=${2:?}; shift 2 ;;
+        --held-out) HELD=${2:?}; shift 2 ;;
+        --runs) RUNS=${2:?}; shift 2 ;;
+        --python) PY=${2:?}; shift 2 ;;
+        --dry-run) DRY=1; shift ;;
+        -h|--help) usage ;;
+        *) echo "gpu-train.sh: unknown argument '$1'" >&2; usage ;;
+    esac
+done
+[ -n "$OUT" ] || { echo "gpu-train.sh: --out DIR is required" >&2; usage; }
+[[ $MINUTES =~ ^[0-9]+$ ]] && [ "$MINUTES" -ge 2 ] || { echo "gpu-train.sh: --minutes must be a whole number >= 2" >&2; exit 2; }
+for r in ${RUNS//,/ }; do
+    case $r in styles|held-out) ;; *) echo "gpu-train.sh: unknown run '$r' (styles, held-out)" >&2; exit 2 ;; esac
+done
+for f in "$BUNDLE/tapvision.xz" "$BUNDLE/manifest.json"; do
+    [ -f "$f" ] || { echo "gpu-train.sh: $f missing: build the bundle with scripts/gpu-train-bundle.sh" >&2; exit 2; }
+done
+if [ -e "$OUT" ] && [ -n "$(ls -A "$OUT" 2>/dev/null)" ]; then
+    echo "gpu-train.sh: $OUT exists and is not empty; name a new folder" >&2
+    exit 2
+fi
+mkdir -p "$OUT"
+OUT=$(cd "$OUT" && pwd)
+BUNDLE=$(cd "$BUNDLE" && pwd)
+[ -n "$PY" ] || { [ "$DRY" = 1 ] && PY=$REPO/.venv/bin/python || PY=python3; }
+START=$(date +%s)
+DEADLINE=$((START + MINUTES * 60))
+RESERVE_S=75 # after training: the final validation, the export and the summary
+W=$(mktemp -d "${TMPDIR:-/tmp}/gpu-train.XXXXXX")
+LOG=$OUT/gpu-train.log
+log() { echo "[$(($(date +%s) - START)) s] $*" | tee -a "$LOG"; }
+declare -A STAGE_S=()
+stage_start=$START
+stage_end() { local now; now=$(date +%s); STAGE_S[$1]=$((now - stage_start)); stage_start=$now; }
+
+# The companion, with polars made unimportable: a machine without a package registry has none, and
+# the dry run must take the path that machine takes.
+companion() {
+    (cd "$REPO/python" && "$PY" -c 'import runpy, sys
+sys.modules["polars"] = None
+sys.argv[0] = "tapvision_train"
+runpy.run_module("tapvision_train", run_name="__main__", alter_sys=True)' "$@")
+}
+
+log "gpu-train: out $OUT, budget $MINUTES min, runs $RUNS, held-out family $HELD, dry run $DRY, python $PY"
+command -v nvidia-smi >/dev/null && nvidia-smi -L 2>&1 | tee -a "$LOG" || true
+df -h /dev/shm 2>&1 | tail -n 1 | sed 's/^/shared memory: /' | tee -a "$LOG" || true # data-loader workers pass batches through it
+xz -dc "$BUNDLE/tapvision.xz" > "$W/tapvision"
+chmod +x "$W/tapvision"
+"$W/tapvision" --version | tee -a "$LOG"
+if [ -n "$(ls "$BUNDLE"/wheels/*.whl 2>/dev/null)" ]; then
+    "$PY" -m pip install --quiet --no-index --no-deps --no-compile --no-cache-dir --target "$W/site" "$BUNDLE"/wheels/*.whl
+fi
+export PYTHONPATH="$W/site:$REPO/python${PYTHONPATH:+:$PYTHONPATH}"
+export YOLO_OFFLINE=1 YOLO_CONFIG_DIR="$W/ultralytics-settings" YOLO_VERBOSE=False
+export TAPVISION="$W/tapvision" PYTHON="$PY"
+"$PY" -c 'import torch, ultralytics; print("torch", torch.__version__, "cuda", torch.cuda.is_available(), "ultralytics", ultralytics.__version__)' | tee -a "$LOG"
+stage_end setup
+
+if [ "$DRY" = 1 ]; then
+    DEVICE=cpu IMGSZ=96 BATCH=4 WORKERS=0 TRAIN_ARGS=(--epochs 1)
+    export N_ALL=25 N_KINECT=2 N_CLASSIC=4 N_STYLES=20 # at least one validation frame each
+else
+    "$PY" -c 'import sys, torch; sys.exit(0 if torch.cuda.is_available() else 1)' ||
+        { log "no CUDA device for torch: run with --dry-run to check the path on a CPU"; exit 1; }
+    DEVICE=0 IMGSZ=384 BATCH=32 TRAIN_ARGS=()
+    NRUNS=$(echo "${RUNS//,/ }" | wc -w)
+    WORKERS=$(($(nproc) / NRUNS - 1))
+    [ "$WORKERS" -ge 1 ] || WORKERS=1
+    # About 1.5 min of rendering on 16 cores; each run sees ~2500 crops (docs/training-on-a-gpu.md).
+    export N_ALL=${N_ALL:-2000} N_KINECT=${N_KINECT:-200} N_CLASSIC=${N_CLASSIC:-600} N_STYLES=${N_STYLES:-1400}
+fi
+export N_EVAL=0 # the evaluation sets are rendered where the weights are evaluated
+
+log "rendering: styles $N_ALL + kinect $N_KINECT + classic $N_CLASSIC; held-out $N_STYLES + classic $N_CLASSIC"
+pids=()
+[[ ,$RUNS, == *,styles,* ]] && { bash scripts/styles-training-data.sh "$W/styles" > "$W/data-styles.log" 2>&1 & pids+=($!); }
+[[ ,$RUNS, == *,held-out,* ]] && { bash scripts/held-out-family-data.sh "$W/held-out" "$HELD" > "$W/data-held-out.log" 2>&1 & pids+=($!); }
+rc=0
+for p in "${pids[@]}"; do wait "$p" || rc=$?; done
+if [ "$rc" != 0 ]; then
+    log "rendering the training sets failed (status $rc):"
+    tail -n 20 "$W"/data-*.log | tee -a "$LOG"
+    exit 1
+fi
+stage_end data
+
+declare -A DATA=([styles]=$W/styles/mix.yaml [held-out]=$W/held-out/train.yaml)
+declare -A NAME=([styles]=styles [held-out]=no-$HELD)
+if [ "$DRY" = 0 ]; then
+    left=$((DEADLINE - $(date +%s) - RESERVE_S))
+    [ "$left" -ge 60 ] || { log "only $left s left for training after the data: raise --minutes"; exit 1; }
+    HOURS=$(awk -v s="$left" 'BEGIN { printf "%.4f", s / 3600 }')
+    TRAIN_ARGS=(--epochs 300 --patience 300 "time=$HOURS" amp=False)
+    log "training for $left s each ($HOURS h)"
+fi
+declare -A PID=()
+for r in ${RUNS//,/ }; do
+    n=${NAME[$r]}
+    companion finetune --data "${DATA[$r]}" --imgsz "$IMGSZ" --batch "$BATCH" --workers "$WORKERS" \
+        --device "$DEVICE" --lr0 0.004 --seed 0 --no-plots --blur 0.2 --noise 0.2 \
+        --project "$W/runs" --name "$n" --exist-ok --export "$OUT/yolov8n-rubber-$n.safetensors" \
+        "${TRAIN_ARGS[@]}" cache=ram > "$W/train-$n.log" 2>&1 &
+    PID[$r]=$!
+done
+declare -A RC=()
+for r in ${RUNS//,/ }; do
+    n=${NAME[$r]}
+    RC[$r]=0
+    wait "${PID[$r]}" || RC[$r]=$?
+    [ -f "$W/runs/$n/results.csv" ] && cp "$W/runs/$n/results.csv" "$OUT/results-$n.csv"
+    log "run $n ended with status ${RC[$r]}; last lines:"
+    tail -n 5 "$W/train-$n.log" | tee -a "$LOG"
+done
+stage_end train
+
+failed=0
+runs_json=""
+for r in ${RUNS//,/ }; do
+    n=${NAME[$r]}
+    w=$OUT/yolov8n-rubber-$n.safetensors
+    [ "${RC[$r]}" = 0 ] && [ -f "$w" ] || failed=1
+    runs_json+="${runs_json:+, }\"$n\": {\"status\": ${RC[$r]}, \"weights\": $([ -f "$w" ] && echo "\"$(basename "$w")\"" || echo null)}"
+done
+if [ "$DRY" = 1 ]; then
+    # The exported weights must load in the engine that will run them.
+    for r in ${RUNS//,/ }; do
+        w=$OUT/yolov8n-rubber-${NAME[$r]}.safetensors
+        if [ -f "$w" ] && ! "$W/tapvision" info --weights "$w" > "$W/info.txt" 2>&1; then
+            log "the engine cannot read $w: $(tail -n 1 "$W/info.txt")"
+            failed=1
+        fi
+    done
+fi
+stage_end finish
+stages_json=""
+for k in setup data train finish; do stages_json+="${stages_json:+, }\"$k\": ${STAGE_S[$k]:-null}"; done
+cat > "$OUT/summary.json" <<JSON
+{"schema": "tapvision-gpu-train/1", "bundle": $(cat "$BUNDLE/manifest.json"),
+ "dry_run": $([ "$DRY" = 1 ] && echo true || echo false), "minutes": $MINUTES, "held_out": "$HELD",
+ "counts": {"styles": $N_ALL, "kinect": $N_KINECT, "classic": $N_CLASSIC, "held_out_styles": $N_STYLES},
+ "imgsz": $IMGSZ, "batch": $BATCH, "workers_per_run": $WORKERS, "stage_s": {$stages_json},
+ "runs": {$runs_json}, "ok": $([ "$failed" = 0 ] && echo true || echo false)}
+JSON
+log "done in $(($(date +%s) - START)) s; ok: $([ "$failed" = 0 ] && echo yes || echo no)"
+rm -rf "$W"
+exit "$failed"
