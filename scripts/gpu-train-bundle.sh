@@ -27,7 +27,7 @@ if [ -e "$DIR" ] && [ -n "$(ls -A "$DIR" 2>/dev/null)" ]; then
 fi
 mkdir -p "$DIR/wheels"
 cargo build --release --quiet --bin tapvision
-strip -o "$DIR/tapvision" target/release/tapvision
+strip -o "$DIR/tapvision" "${CARGO_TARGET_DIR:-target}/release/tapvision"
 xz -T0 -9 "$DIR/tapvision"
 "$PY" -m pip download --quiet --no-deps --only-binary=:all: --no-cache-dir -d "$DIR/wheels" \
     "ultralytics==$ULTRALYTICS" "ultralytics-thop==$THOP"

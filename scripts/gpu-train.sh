@@ -76,7 +76,12 @@ runpy.run_module("tapvision_train", run_name="__main__", alter_sys=True)' "$@")
 log "gpu-train: out $OUT, budget $MINUTES min, runs $RUNS, held-out family $HELD, dry run $DRY, python $PY"
 command -v nvidia-smi >/dev/null && nvidia-smi -L 2>&1 | tee -a "$LOG" || true
 df -h /dev/shm 2>&1 | tail -n 1 | sed 's/^/shared memory: /' | tee -a "$LOG" || true # data-loader workers pass batches through it
-xz -dc "$BUNDLE/tapvision.xz" > "$W/tapvision"
+if command -v xz > /dev/null; then
+    xz -dc "$BUNDLE/tapvision.xz" > "$W/tapvision"
+else # Python's lzma reads the same file where xz-utils is not installed
+    "$PY" -c 'import lzma, shutil, sys; shutil.copyfileobj(lzma.open(sys.argv[1]), open(sys.argv[2], "wb"))' \
+        "$BUNDLE/tapvision.xz" "$W/tapvision"
+fi
 chmod +x "$W/tapvision"
 "$W/tapvision" --version | tee -a "$LOG"
 if [ -n "$(ls "$BUNDLE"/wheels/*.whl 2>/dev/null)" ]; then
