@@ -56,7 +56,11 @@ BUNDLE=$(cd "$BUNDLE" && pwd)
 [ -n "$PY" ] || { [ "$DRY" = 1 ] && PY=$REPO/.venv/bin/python || PY=python3; }
 START=$(date +%s)
 DEADLINE=$((START + MINUTES * 60))
-RESERVE_S=75 # after training: the final validation, the export and the summary
+# Kept out of the training time: the trainer's own set-up (caching the crops, building the model;
+# ultralytics' time= starts counting after it), the final validation, the export and the summary.
+RESERVE_S=120
+# A run still going this close to the deadline is stopped, and its last checkpoint exported.
+STOP_S=30
 W=$(mktemp -d "${TMPDIR:-/tmp}/gpu-train.XXXXXX")
 LOG=$OUT/gpu-train.log
 log() { echo "[$(($(date +%s) - START)) s] $*" | tee -a "$LOG"; }
@@ -65,13 +69,13 @@ stage_start=$START
 stage_end() { local now; now=$(date +%s); STAGE_S[$1]=$((now - stage_start)); stage_start=$now; }
 
 # The companion, with polars made unimportable: a machine without a package registry has none, and
-# the dry run must take the path that machine takes.
-companion() {
-    (cd "$REPO/python" && "$PY" -c 'import runpy, sys
+# the dry run must take the path that machine takes. GUARD, when set, is a `timeout` prefix.
+COMPANION='import runpy, sys
 sys.modules["polars"] = None
 sys.argv[0] = "tapvision_train"
-runpy.run_module("tapvision_train", run_name="__main__", alter_sys=True)' "$@")
-}
+runpy.run_module("tapvision_train", run_name="__main__", alter_sys=True)'
+GUARD=()
+companion() { (cd "$REPO/python" && "${GUARD[@]}" "$PY" -c "$COMPANION" "$@"); }
 
 log "gpu-train: out $OUT, budget $MINUTES min, runs $RUNS, held-out family $HELD, dry run $DRY, python $PY"
 command -v nvidia-smi >/dev/null && nvidia-smi -L 2>&1 | tee -a "$LOG" || true
@@ -89,12 +93,14 @@ if [ -n "$(ls "$BUNDLE"/wheels/*.whl 2>/dev/null)" ]; then
 fi
 export PYTHONPATH="$W/site:$REPO/python${PYTHONPATH:+:$PYTHONPATH}"
 export YOLO_OFFLINE=1 YOLO_CONFIG_DIR="$W/ultralytics-settings" YOLO_VERBOSE=False
+export PYTHONUNBUFFERED=1 # a run stopped at the deadline keeps its last lines in the log
 export TAPVISION="$W/tapvision" PYTHON="$PY"
 "$PY" -c 'import torch, ultralytics; print("torch", torch.__version__, "cuda", torch.cuda.is_available(), "ultralytics", ultralytics.__version__)' | tee -a "$LOG"
 stage_end setup
 
 if [ "$DRY" = 1 ]; then
-    DEVICE=cpu IMGSZ=96 BATCH=4 WORKERS=0 TRAIN_ARGS=(--epochs 1)
+    # DRY_EPOCHS: more epochs than --minutes allows tests the stop at the deadline.
+    DEVICE=cpu IMGSZ=96 BATCH=4 WORKERS=0 TRAIN_ARGS=(--epochs "${DRY_EPOCHS:-1}")
     export N_ALL=25 N_KINECT=2 N_CLASSIC=4 N_STYLES=20 # at least one validation frame each
 else
     "$PY" -c 'import sys, torch; sys.exit(0 if torch.cuda.is_available() else 1)' ||
@@ -103,7 +109,7 @@ else
     NRUNS=$(echo "${RUNS//,/ }" | wc -w)
     WORKERS=$(($(nproc) / NRUNS - 1))
     [ "$WORKERS" -ge 1 ] || WORKERS=1
-    # About 1.5 min of rendering on 16 cores; each run sees ~2500 crops (docs/training-on-a-gpu.md).
+    # About 1,600 core-seconds of rendering; each run sees ~2,500 crops (docs/training-on-a-gpu.md).
     export N_ALL=${N_ALL:-2000} N_KINECT=${N_KINECT:-200} N_CLASSIC=${N_CLASSIC:-600} N_STYLES=${N_STYLES:-1400}
 fi
 export N_EVAL=0 # the evaluation sets are rendered where the weights are evaluated
@@ -131,6 +137,8 @@ if [ "$DRY" = 0 ]; then
     log "training for $left s each ($HOURS h)"
 fi
 declare -A PID=()
+stop_in=$((DEADLINE - $(date +%s) - STOP_S))
+GUARD=(timeout -s TERM "$((stop_in > 1 ? stop_in : 1))") # (timeout 0 would mean none)
 for r in ${RUNS//,/ }; do
     n=${NAME[$r]}
     companion finetune --data "${DATA[$r]}" --imgsz "$IMGSZ" --batch "$BATCH" --workers "$WORKERS" \
@@ -139,7 +147,8 @@ for r in ${RUNS//,/ }; do
         "${TRAIN_ARGS[@]}" cache=ram > "$W/train-$n.log" 2>&1 &
     PID[$r]=$!
 done
-declare -A RC=()
+GUARD=()
+declare -A RC=() FROM=()
 for r in ${RUNS//,/ }; do
     n=${NAME[$r]}
     RC[$r]=0
@@ -147,6 +156,14 @@ for r in ${RUNS//,/ }; do
     [ -f "$W/runs/$n/results.csv" ] && cp "$W/runs/$n/results.csv" "$OUT/results-$n.csv"
     log "run $n ended with status ${RC[$r]}; last lines:"
     tail -n 5 "$W/train-$n.log" | tee -a "$LOG"
+    last=$W/runs/$n/weights/last.pt
+    if [ "${RC[$r]}" != 0 ] && [ ! -f "$OUT/yolov8n-rubber-$n.safetensors" ] && [ -f "$last" ]; then
+        # A run stopped or broken part-way still has its last epoch's weights: bring them back.
+        if companion export "$last" "$OUT/yolov8n-rubber-$n.safetensors" --imgsz 640 >> "$W/train-$n.log" 2>&1; then
+            FROM[$r]=last.pt
+            log "run $n: exported its last checkpoint instead"
+        fi
+    fi
 done
 stage_end train
 
@@ -156,7 +173,7 @@ for r in ${RUNS//,/ }; do
     n=${NAME[$r]}
     w=$OUT/yolov8n-rubber-$n.safetensors
     [ "${RC[$r]}" = 0 ] && [ -f "$w" ] || failed=1
-    runs_json+="${runs_json:+, }\"$n\": {\"status\": ${RC[$r]}, \"weights\": $([ -f "$w" ] && echo "\"$(basename "$w")\"" || echo null)}"
+    runs_json+="${runs_json:+, }\"$n\": {\"status\": ${RC[$r]}, \"weights\": $([ -f "$w" ] && echo "\"$(basename "$w")\"" || echo null), \"from\": $([ -f "$w" ] && echo "\"${FROM[$r]:-best.pt}\"" || echo null)}"
 done
 if [ "$DRY" = 1 ]; then
     # The exported weights must load in the engine that will run them.

@@ -7,6 +7,7 @@ unimportable, exports, and checks that the engine reads what it exported."""
 from __future__ import annotations
 
 import json
+import os
 import lzma
 import shutil
 import subprocess
@@ -89,3 +90,20 @@ def test_refusals_and_failures_are_visible(bundle, tmp_path):
     assert r.returncode == 1, r.stdout + r.stderr
     log = (out / "gpu-train.log").read_text()
     assert "rendering the training sets failed" in log and "synth failed" in log
+
+
+def test_a_run_past_the_deadline_is_stopped_and_its_last_epoch_kept(bundle, tmp_path):
+    """A run that would outlast --minutes is stopped 30 s before the deadline; its last checkpoint is
+    exported and the engine reads it, and the exit status still says the run did not finish."""
+    out = tmp_path / "out"
+    r = sh("scripts/gpu-train.sh", "--out", str(out), "--bundle", str(bundle), "--dry-run", "--python", sys.executable,
+           "--runs", "styles", "--minutes", "2", env={**os.environ, "DRY_EPOCHS": "1000"})
+    assert r.returncode == 1, r.stdout[-3000:] + r.stderr[-3000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["runs"] == {"styles": {"status": 124, "weights": "yolov8n-rubber-styles.safetensors", "from": "last.pt"}}
+    assert summary["ok"] is False
+    assert "exported its last checkpoint instead" in (out / "gpu-train.log").read_text()
+    assert "cannot read" not in (out / "gpu-train.log").read_text()
+    assert len((out / "results-styles.csv").read_text().splitlines()) >= 2  # at least one epoch ran
+    tensors, meta = load_weights(out / "yolov8n-rubber-styles.safetensors")
+    assert json.loads(meta["names"]) == ["tapped_area", "trunk", "start_area", "end_area"]
