@@ -26,9 +26,13 @@ if [ -e "$DIR" ] && [ -n "$(ls -A "$DIR" 2>/dev/null)" ]; then
     exit 2
 fi
 mkdir -p "$DIR/wheels"
+W=$(mktemp -d)
+trap 'rm -rf "$W"' EXIT
 cargo build --release --quiet --bin tapvision
-strip -o "$DIR/tapvision" "${CARGO_TARGET_DIR:-target}/release/tapvision"
-xz -T0 -9 "$DIR/tapvision"
+strip -o "$W/tapvision" "${CARGO_TARGET_DIR:-target}/release/tapvision"
+# Python's lzma writes the .xz (xz-utils is not on every minimal machine).
+"$PY" -c 'import lzma, shutil, sys; shutil.copyfileobj(open(sys.argv[1], "rb"), lzma.open(sys.argv[2], "wb", preset=9))' \
+    "$W/tapvision" "$DIR/tapvision.xz"
 "$PY" -m pip download --quiet --no-deps --only-binary=:all: --no-cache-dir -d "$DIR/wheels" \
     "ultralytics==$ULTRALYTICS" "ultralytics-thop==$THOP"
 COMMIT=$(git rev-parse HEAD 2>/dev/null || echo unknown)
