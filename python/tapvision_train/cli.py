@@ -91,8 +91,8 @@ def _finetune(a: argparse.Namespace) -> int:
         plots=(False if a.no_plots else None),
     )
     overrides.update(_extra(a.extra))
-    t, out = finetune(a.data, weights=a.weights, export=a.export, dtype=a.dtype, blur=a.blur, noise=a.noise,
-                      **overrides)
+    t, out = finetune(a.data, weights=a.weights, export=a.export, dtype=a.dtype, export_imgsz=a.export_imgsz,
+                      blur=a.blur, noise=a.noise, **overrides)
     print(f"best checkpoint: {best_checkpoint(t)}")
     if out:
         print(f"exported: {out}")
@@ -236,6 +236,9 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--export", default=None, metavar="OUT.safetensors",
                    help="write the best checkpoint as a tapvision weights file (for eval/pose --weights)")
     f.add_argument("--dtype", choices=["f16", "f32"], default="f16", help="dtype for --export (default f16)")
+    f.add_argument("--export-imgsz", type=int, default=None, metavar="N",
+                   help="input size written into the --export file (default: the start weights', 640 for the "
+                   "bundled model: the size the engine runs whole frames at, whatever --imgsz training used)")
     f.add_argument("extra", nargs="*", metavar="key=value", help="further ultralytics training arguments")
     f.set_defaults(func=_finetune)
 

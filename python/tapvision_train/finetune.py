@@ -77,13 +77,17 @@ def finetune(
     weights: str | Path = BUNDLED,
     export: str | Path | None = None,
     dtype: str = "f16",
+    export_imgsz: int | None = None,
     blur: float = FINETUNE_BLUR,
     noise: float = FINETUNE_NOISE,
     **overrides: Any,
 ):
     """Fine-tune ``weights`` on ``data``; returns (trainer, exported path or None). ``overrides`` are
     ultralytics training arguments over FINETUNE_DEFAULTS (``None`` values are ignored) and the
-    keywords of ``train.train`` (``nwd_ratio``, ``coverage_masks``, ...)."""
+    keywords of ``train.train`` (``nwd_ratio``, ``coverage_masks``, ...). ``export_imgsz`` is the
+    input size written into the exported file, by default the start weights': the size the engine
+    runs whole frames at. The training size says nothing about it: native-scale crops train at
+    ``imgsz`` 384 a model that runs 640x360 frames at 640."""
     overrides = {k: v for k, v in overrides.items() if v is not None}
     fliplr = overrides.get("fliplr", 0.0)
     if fliplr:
@@ -108,5 +112,6 @@ def finetune(
     if export:
         from .export import export as export_pt
 
-        out = export_pt(best_checkpoint(trainer), export, dtype=dtype)
+        out = export_pt(best_checkpoint(trainer), export, dtype=dtype,
+                        imgsz=export_imgsz if export_imgsz is not None else int(meta.get("imgsz", 640)))
     return trainer, out

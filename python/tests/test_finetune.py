@@ -64,7 +64,8 @@ def test_finetune_trains_exports_and_the_engine_evaluates_it(tuned, tmp_path):
     # the exported file starts from the bundled model and training moved it
     before, _ = load_weights(BUNDLED)
     after, meta = load_weights(out)
-    assert set(after) == set(before) and meta["imgsz"] == "192"
+    # trained at imgsz 192, but written with the start weights' size: the engine runs frames at 640
+    assert set(after) == set(before) and meta["imgsz"] == "640"
     assert json.loads(meta["names"]) == ["tapped_area", "trunk", "start_area", "end_area"]
     changed = [k for k in before if before[k].is_floating_point() and not torch.equal(before[k], after[k])]
     assert "model.0.conv.weight" in changed, changed[:5]
@@ -103,6 +104,8 @@ def test_defaults_are_the_help_and_reach_training(tmp_path, monkeypatch, capsys)
     a = build_parser().parse_args(["finetune", "--data", "d.yaml"])
     assert (a.epochs, a.patience, a.lr0, a.imgsz, a.batch, a.blur, a.noise) == (60, 15, 0.002, 640, 8, 0.1, 0.1)
     assert a.weights == str(BUNDLED) and BUNDLED.is_file() and a.export is None and a.extra == []
+    assert a.export_imgsz is None and build_parser().parse_args(
+        ["finetune", "--data", "d.yaml", "--export-imgsz", "320"]).export_imgsz == 320
     with pytest.raises(SystemExit):
         main(["finetune", "--help"])
     help_text = " ".join(capsys.readouterr().out.split())

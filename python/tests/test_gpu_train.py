@@ -64,6 +64,7 @@ def test_dry_run_trains_exports_and_the_engine_reads_it(bundle, tmp_path):
         w = out / f"yolov8n-rubber-{name}.safetensors"
         tensors, meta = load_weights(w)
         assert json.loads(meta["names"]) == ["tapped_area", "trunk", "start_area", "end_area"]
+        assert meta["imgsz"] == "640"  # trained on crops at 96, run by the engine on whole frames at 640
         assert tensors.keys() == bundled.keys()
         assert any(not torch.equal(tensors[k], bundled[k]) for k in bundled)  # the epoch changed it
         assert len((out / f"results-{name}.csv").read_text().splitlines()) == 2  # header and one epoch
@@ -107,3 +108,4 @@ def test_a_run_past_the_deadline_is_stopped_and_its_last_epoch_kept(bundle, tmp_
     assert len((out / "results-styles.csv").read_text().splitlines()) >= 2  # at least one epoch ran
     tensors, meta = load_weights(out / "yolov8n-rubber-styles.safetensors")
     assert json.loads(meta["names"]) == ["tapped_area", "trunk", "start_area", "end_area"]
+    assert meta["imgsz"] == "640"
