@@ -40,6 +40,8 @@ while [ $# -gt 0 ]; do
 done
 [ -n "$OUT" ] || { echo "gpu-train.sh: --out DIR is required" >&2; usage; }
 [[ $MINUTES =~ ^[0-9]+$ ]] && [ "$MINUTES" -ge 2 ] || { echo "gpu-train.sh: --minutes must be a whole number >= 2" >&2; exit 2; }
+source scripts/style-families.sh
+is_family "$HELD" || { echo "gpu-train.sh: unknown --held-out family '$HELD' (one of: $FAMILIES)" >&2; exit 2; }
 for r in ${RUNS//,/ }; do
     case $r in styles|held-out) ;; *) echo "gpu-train.sh: unknown run '$r' (styles, held-out)" >&2; exit 2 ;; esac
 done

@@ -13,8 +13,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:?usage: held-out-family-data.sh OUT FAMILY}
 HELD=${2:?usage: held-out-family-data.sh OUT FAMILY}
-FAMILIES="bark panel marks background light camera geometry"
-case " $FAMILIES " in *" $HELD "*) ;; *) echo "held-out-family-data.sh: unknown family '$HELD' (one of: $FAMILIES)" >&2; exit 2 ;; esac
+source scripts/style-families.sh
+is_family "$HELD" || { echo "held-out-family-data.sh: unknown family '$HELD' (one of: $FAMILIES)" >&2; exit 2; }
 TRAINED=$(for f in $FAMILIES; do [ "$f" = "$HELD" ] || printf '%s,' "$f"; done)
 TRAINED=${TRAINED%,}
 source scripts/data-common.sh

@@ -81,6 +81,8 @@ def test_refusals_and_failures_are_visible(bundle, tmp_path):
     assert r.returncode == 2 and "gpu-train-bundle.sh" in r.stderr
     r = sh("scripts/gpu-train.sh", "--out", str(tmp_path / "o2"), "--bundle", str(bundle), "--runs", "styles,x")
     assert r.returncode == 2 and "unknown run 'x'" in r.stderr
+    r = sh("scripts/gpu-train.sh", "--out", str(tmp_path / "o2"), "--bundle", str(bundle), "--held-out", "bak")
+    assert r.returncode == 2 and "unknown --held-out family 'bak'" in r.stderr and not (tmp_path / "o2").exists()
     # A binary whose synth fails: the run stops with status 1 and says where.
     broken = tmp_path / "broken"
     shutil.copytree(bundle, broken)
@@ -109,3 +111,13 @@ def test_a_run_past_the_deadline_is_stopped_and_its_last_epoch_kept(bundle, tmp_
     tensors, meta = load_weights(out / "yolov8n-rubber-styles.safetensors")
     assert json.loads(meta["names"]) == ["tapped_area", "trunk", "start_area", "end_area"]
     assert meta["imgsz"] == "640"
+
+
+def test_script_family_list_matches_the_engine():
+    """scripts/style-families.sh names the engine's style families (src/synth/style.rs), in order:
+    a family added there and not here could not be held out."""
+    import re
+
+    shell = re.search(r'^FAMILIES="([^"]*)"', (REPO / "scripts/style-families.sh").read_text(), re.M).group(1).split()
+    rust = re.findall(r'Family::\w+ => "(\w+)"', (REPO / "src/synth/style.rs").read_text())
+    assert rust and shell == rust
