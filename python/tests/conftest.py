@@ -31,11 +31,12 @@ def repo() -> Path:
 
 
 def tapvision_bin() -> Path | None:
-    """The engine binary for the parity checks: $TAPVISION_BIN, else target/release/tapvision."""
+    """The engine binary for the parity checks: $TAPVISION_BIN, else the release build in
+    $CARGO_TARGET_DIR (cargo's default: target/ in the repository)."""
     env = os.environ.get("TAPVISION_BIN")
     if env:
         return Path(env)
-    p = REPO / "target" / "release" / "tapvision"
+    p = Path(os.environ.get("CARGO_TARGET_DIR") or REPO / "target") / "release" / "tapvision"
     return p if p.exists() else None
 
 

@@ -99,7 +99,7 @@ def test_engine_parity_on_trained_model(trained, tmp_path):
     """docs/design.md §3.4: |Δ| ≤ 1e-3 on scores and protos, ≤ 0.05 px on boxes (f32 engine path)."""
     exe = tapvision_bin()
     if exe is None:
-        pytest.skip("no engine binary: set TAPVISION_BIN or build target/release/tapvision (cargo build --release)")
+        pytest.fail("the engine binary is needed (cargo build --release, or set TAPVISION_BIN)")
     if not exe.exists():
         pytest.fail(f"TAPVISION_BIN={exe} does not exist")
     root, run, weights = trained
