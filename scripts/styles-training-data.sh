@@ -8,7 +8,9 @@
 #   bash scripts/styles-training-data.sh OUT      (needs target/release/tapvision and .venv)
 #
 # N_ALL, N_KINECT and N_CLASSIC change the three counts (scripts/gpu-train.sh renders more);
-# TAPVISION and PYTHON name another engine binary and Python. The three sets render in parallel.
+# SEED (default 101) is the first set's seed, the others take SEED+1 and SEED+2: another SEED
+# gives fresh frames of the same mix; TAPVISION and PYTHON name another engine binary and Python.
+# The three sets render in parallel.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:?usage: styles-training-data.sh OUT}
@@ -16,11 +18,13 @@ source scripts/data-common.sh
 N_ALL=${N_ALL:-500}
 N_KINECT=${N_KINECT:-160}
 N_CLASSIC=${N_CLASSIC:-240}
+SEED=${SEED:-101}
+[[ $SEED =~ ^[0-9]+$ ]] || { echo "styles-training-data.sh: SEED must be a whole number, not '$SEED'" >&2; exit 2; }
 mkdir -p "$OUT"
 OUT=$(cd "$OUT" && pwd)
-[ -d "$OUT/dsA" ] || nice "$T" synth --out "$OUT/dsA" --count "$N_ALL" --seed 101 --size 640x360 --styles all --split 0.96 &
-[ -d "$OUT/dsB" ] || nice "$T" synth --out "$OUT/dsB" --count "$N_KINECT" --seed 102 --size 1920x1080 --styles all --split 0.95 &
-[ -d "$OUT/dsC" ] || nice "$T" synth --out "$OUT/dsC" --count "$N_CLASSIC" --seed 103 --size 640x360 --styles classic --split 0.95 &
+[ -d "$OUT/dsA" ] || nice "$T" synth --out "$OUT/dsA" --count "$N_ALL" --seed "$SEED" --size 640x360 --styles all --split 0.96 &
+[ -d "$OUT/dsB" ] || nice "$T" synth --out "$OUT/dsB" --count "$N_KINECT" --seed $((SEED + 1)) --size 1920x1080 --styles all --split 0.95 &
+[ -d "$OUT/dsC" ] || nice "$T" synth --out "$OUT/dsC" --count "$N_CLASSIC" --seed $((SEED + 2)) --size 640x360 --styles classic --split 0.95 &
 wait_all
 [ -d "$OUT/dsB640" ] || nice "$PY" - "$OUT/dsB" "$OUT/dsB640" <<'PY'
 import shutil, sys
