@@ -91,7 +91,7 @@ def test_exported_checkpoint_round_trip(trained):
 
 
 def _val_image(root) -> torch.Tensor:
-    img = np.asarray(Image.open(sorted((root / "data" / "images" / "val").glob("*.png"))[0]).convert("RGB"))
+    img = np.array(Image.open(sorted((root / "data" / "images" / "val").glob("*.png"))[0]).convert("RGB"))
     return torch.from_numpy(img).permute(2, 0, 1)[None].float().div(255).contiguous()  # [1,3,128,128]
 
 
