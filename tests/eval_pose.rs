@@ -101,3 +101,24 @@ fn pairs_with_the_nearest_dense_point() {
         assert!(r.success);
     }
 }
+
+#[test]
+fn signed_offset_along_the_trunk_axis() {
+    // The axis points up (−y): a line 0.7 mm higher in the image (y − 0.7) is +0.7 mm along it,
+    // one 0.5 mm lower −0.5; the absolute y error is the same sign-blind figure for both.
+    let t = truth("sunny");
+    let high = evaluate_sample("high", &t, Some(&estimate([0.0, -0.7, 0.0], 0.0)));
+    let low = evaluate_sample("low", &t, Some(&estimate([0.0, 0.5, 0.0], 0.0)));
+    let lower = evaluate_sample("lower", &t, Some(&estimate([0.0, 1.5, 0.0], 0.0)));
+    assert!((high.axis_offset_mm - 0.7).abs() < 1e-9, "{}", high.axis_offset_mm);
+    assert!((low.axis_offset_mm + 0.5).abs() < 1e-9, "{}", low.axis_offset_mm);
+    assert!((high.mean_err[1] - 0.7).abs() < 1e-9 && (low.mean_err[1] - 0.5).abs() < 1e-9);
+    let failed: PosesFile = serde_json::from_str(r#"{"status":"failed","reason":"no trunk","poses":[]}"#).unwrap();
+    let failed = evaluate_sample("failed", &t, Some(&failed));
+    assert!(failed.axis_offset_mm.is_nan());
+    // The median over the returned samples (−0.5, +0.7, −1.5 → −0.5); a failed one does not count.
+    let s = summarize("all", &[&high, &low, &lower, &failed]);
+    assert!((s.median_axis_offset_mm + 0.5).abs() < 1e-9, "{}", s.median_axis_offset_mm);
+    assert!((summarize("two", &[&high, &low]).median_axis_offset_mm - 0.1).abs() < 1e-9);
+    assert!(summarize("none", &[&failed]).median_axis_offset_mm.is_nan());
+}

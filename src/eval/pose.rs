@@ -3,6 +3,8 @@
 //! estimated and true a, o, n (true frame at that dense point); the per-sample mean of each
 //! (Eq. 11); over samples the mean and population σ (Eq. 12); a sample succeeds (Eq. 10) when it
 //! returned poses and its mean errors are ≤ 2 mm on every axis and ≤ 4° on every vector.
+//! Beside those absolute errors, the signed offset of the cut points along the true trunk axis
+//! says whether a model draws the line too high or too low: a bias the absolute errors hide.
 use crate::synth::Truth;
 use serde::Serialize;
 
@@ -42,6 +44,10 @@ pub struct SampleResult {
     pub n_points: usize,
     /// Per-sample mean errors: |Δx|, |Δy|, |Δz| (mm), angles a, o, n (degrees). Eq. 11.
     pub mean_err: [f64; 6],
+    /// Mean signed offset of the cut points from their paired true points along the true trunk
+    /// axis, mm, positive up the trunk (the estimated line above the true one). NaN when no
+    /// poses were returned.
+    pub axis_offset_mm: f64,
     pub success: bool,
 }
 
@@ -65,6 +71,7 @@ pub fn evaluate_sample(id: &str, truth: &Truth, est: Option<&PosesFile>) -> Samp
         reason: None,
         n_points: 0,
         mean_err: [f64::NAN; 6],
+        axis_offset_mm: f64::NAN,
         success: false,
     };
     let Some(est) = est else {
@@ -83,7 +90,9 @@ pub fn evaluate_sample(id: &str, truth: &Truth, est: Option<&PosesFile>) -> Samp
         r.reason = Some("truth has no new line".into());
         return r;
     }
+    let up = unit(truth.trunk.axis);
     let mut sum = [0.0; 6];
+    let mut along = 0.0;
     for p in &est.poses {
         let t = dense
             .iter()
@@ -95,16 +104,26 @@ pub fn evaluate_sample(id: &str, truth: &Truth, est: Option<&PosesFile>) -> Samp
         sum[3] += angle_deg(p.a, t.a);
         sum[4] += angle_deg(p.o, t.o);
         sum[5] += angle_deg(p.n, t.n);
+        along += (0..3).map(|k| (p.position[k] - t.position[k]) * up[k]).sum::<f64>();
     }
     let n = est.poses.len() as f64;
     for k in 0..6 {
         r.mean_err[k] = sum[k] / n;
     }
+    r.axis_offset_mm = along / n;
     r.returned = true;
     r.n_points = est.poses.len();
     r.success =
         r.mean_err[..3].iter().all(|&e| e <= MAX_POS_ERR_MM) && r.mean_err[3..].iter().all(|&e| e <= MAX_ANGLE_ERR_DEG);
     r
+}
+
+fn unit(v: [f64; 3]) -> [f64; 3] {
+    let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    if n == 0.0 {
+        return [0.0; 3];
+    }
+    [v[0] / n, v[1] / n, v[2] / n]
 }
 
 fn dist2(a: [f64; 3], b: [f64; 3]) -> f64 {
@@ -127,6 +146,9 @@ pub struct PoseSummary {
     pub returned: usize,
     pub mean_returned: [f64; 6],
     pub std_returned: [f64; 6],
+    /// Median of the samples' `axis_offset_mm` over those that returned poses (the median, so
+    /// that a few lines on the wrong trunk do not hide the bias of the rest). NaN when none did.
+    pub median_axis_offset_mm: f64,
 }
 
 fn mean_std(rows: &[&SampleResult]) -> ([f64; 6], [f64; 6]) {
@@ -150,6 +172,13 @@ pub fn summarize(group: &str, samples: &[&SampleResult]) -> PoseSummary {
     let ret: Vec<&SampleResult> = samples.iter().copied().filter(|r| r.returned).collect();
     let (mean, std) = mean_std(&ok);
     let (mean_returned, std_returned) = mean_std(&ret);
+    let mut offsets: Vec<f64> = ret.iter().map(|r| r.axis_offset_mm).filter(|v| v.is_finite()).collect();
+    offsets.sort_by(f64::total_cmp);
+    let median_axis_offset_mm = match offsets.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => offsets[n / 2],
+        n => 0.5 * (offsets[n / 2 - 1] + offsets[n / 2]),
+    };
     let ta = samples.len();
     PoseSummary {
         group: group.to_string(),
@@ -161,5 +190,6 @@ pub fn summarize(group: &str, samples: &[&SampleResult]) -> PoseSummary {
         returned: ret.len(),
         mean_returned,
         std_returned,
+        median_axis_offset_mm,
     }
 }

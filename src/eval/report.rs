@@ -81,12 +81,12 @@ pub fn table4(rows: &[PoseSummary]) -> String {
     let mut s = String::new();
     s.push_str("Table 4  Rubber-tapping pose estimation results in different scenes\n");
     s.push_str(&format!(
-        "{:<10} {:>4} {:>4} {:>6} | {:^11} {:^11} {:^11} | {:^11} {:^11} {:^11}\n",
-        "scene", "TA", "TS", "S(%)", "ex (mm)", "ey (mm)", "ez (mm)", "ea (°)", "eo (°)", "en (°)"
+        "{:<10} {:>4} {:>4} {:>6} | {:^11} {:^11} {:^11} | {:^11} {:^11} {:^11} | {:>7}\n",
+        "scene", "TA", "TS", "S(%)", "ex (mm)", "ey (mm)", "ez (mm)", "ea (°)", "eo (°)", "en (°)", "dh (mm)"
     ));
     for r in rows {
         s.push_str(&format!(
-            "{:<10} {:>4} {:>4} {:>6} | {} {} {} | {} {} {}\n",
+            "{:<10} {:>4} {:>4} {:>6} | {} {} {} | {} {} {} | {:>7}\n",
             r.group,
             r.ta,
             r.ts,
@@ -97,8 +97,11 @@ pub fn table4(rows: &[PoseSummary]) -> String {
             pm(r.mean[3], r.std[3]),
             pm(r.mean[4], r.std[4]),
             pm(r.mean[5], r.std[5]),
+            if r.median_axis_offset_mm.is_nan() { "-".into() } else { format!("{:+.2}", r.median_axis_offset_mm) },
         ));
     }
-    s.push_str("(errors: mean ± population σ of the per-sample means over the successful samples)\n");
+    s.push_str("(errors: mean ± population σ of the per-sample means over the successful samples;\n");
+    s.push_str(" dh: median over the samples that returned poses of the line's mean offset along the true\n");
+    s.push_str(" trunk axis, + up: a model that draws the line too high or too low)\n");
     s
 }
