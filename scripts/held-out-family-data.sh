@@ -24,7 +24,7 @@ N_EVAL=${N_EVAL:-50}
 mkdir -p "$OUT"
 OUT=$(cd "$OUT" && pwd)
 # Seeds 111-113 for training, 6100-6102 for evaluation: no frame is shared with the other sets of
-# models/README.md (seeds 101-103, 5000, 6000, 6001).
+# models/README.md (seeds 101-103, 121-123, 5000, 6000, 6001).
 [ -d "$OUT/train-styles" ] || nice "$T" synth --out "$OUT/train-styles" --count "$N_STYLES" --seed 111 --size 640x360 --styles "$TRAINED" --split 0.95 &
 [ -d "$OUT/train-classic" ] || nice "$T" synth --out "$OUT/train-classic" --count "$N_CLASSIC" --seed 112 --size 640x360 --styles classic --split 0.95 &
 if [ "$N_EVAL" -gt 0 ]; then
