@@ -97,6 +97,7 @@ def finetune(
     if not weights.is_file():
         raise FileNotFoundError(f"weights {weights} do not exist")
     model, meta = model_from_weights(weights)
+    start_imgsz = int(meta.get("imgsz", 640))
     names = [model.names[k] for k in sorted(model.names)]
     data_names = _data_names(data)
     if data_names != names:
@@ -106,12 +107,12 @@ def finetune(
     with tempfile.TemporaryDirectory(prefix="tapvision-finetune-") as tmp:
         # ultralytics starts from a checkpoint file: the model as a .pt, as its own checkpoints hold it.
         start = Path(tmp) / f"{weights.stem}.pt"
-        torch.save({"model": model.half(), "train_args": {"imgsz": int(meta.get("imgsz", 640))}}, start)
+        torch.save({"model": model.half(), "train_args": {"imgsz": start_imgsz}}, start)
         trainer = train(data=str(data), model=str(start), blur=blur, noise=noise, **args)
     out = None
     if export:
         from .export import export as export_pt
 
         out = export_pt(best_checkpoint(trainer), export, dtype=dtype,
-                        imgsz=export_imgsz if export_imgsz is not None else int(meta.get("imgsz", 640)))
+                        imgsz=export_imgsz if export_imgsz is not None else start_imgsz)
     return trainer, out

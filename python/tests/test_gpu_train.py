@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 import lzma
+import re
 import shutil
 import subprocess
 import sys
@@ -116,8 +117,6 @@ def test_a_run_past_the_deadline_is_stopped_and_its_last_epoch_kept(bundle, tmp_
 def test_script_family_list_matches_the_engine():
     """scripts/style-families.sh names the engine's style families (src/synth/style.rs), in order:
     a family added there and not here could not be held out."""
-    import re
-
     shell = re.search(r'^FAMILIES="([^"]*)"', (REPO / "scripts/style-families.sh").read_text(), re.M).group(1).split()
     rust = re.findall(r'Family::\w+ => "(\w+)"', (REPO / "src/synth/style.rs").read_text())
     assert rust and shell == rust

@@ -5,6 +5,7 @@
 //! returned poses and its mean errors are ≤ 2 mm on every axis and ≤ 4° on every vector.
 //! Beside those absolute errors, the signed offset of the cut points along the true trunk axis
 //! says whether a model draws the line too high or too low: a bias the absolute errors hide.
+use crate::geometry::skeleton::{dot, sub, unit};
 use crate::synth::Truth;
 use serde::Serialize;
 
@@ -104,7 +105,7 @@ pub fn evaluate_sample(id: &str, truth: &Truth, est: Option<&PosesFile>) -> Samp
         sum[3] += angle_deg(p.a, t.a);
         sum[4] += angle_deg(p.o, t.o);
         sum[5] += angle_deg(p.n, t.n);
-        along += (0..3).map(|k| (p.position[k] - t.position[k]) * up[k]).sum::<f64>();
+        along += dot(sub(p.position, t.position), up);
     }
     let n = est.poses.len() as f64;
     for k in 0..6 {
@@ -116,14 +117,6 @@ pub fn evaluate_sample(id: &str, truth: &Truth, est: Option<&PosesFile>) -> Samp
     r.success =
         r.mean_err[..3].iter().all(|&e| e <= MAX_POS_ERR_MM) && r.mean_err[3..].iter().all(|&e| e <= MAX_ANGLE_ERR_DEG);
     r
-}
-
-fn unit(v: [f64; 3]) -> [f64; 3] {
-    let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-    if n == 0.0 {
-        return [0.0; 3];
-    }
-    [v[0] / n, v[1] / n, v[2] / n]
 }
 
 fn dist2(a: [f64; 3], b: [f64; 3]) -> f64 {
