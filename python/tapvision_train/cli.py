@@ -251,7 +251,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("checkpoint", help="ultralytics checkpoint, e.g. runs/segment/train/weights/best.pt")
     e.add_argument("output", help="output .safetensors file")
     e.add_argument("--dtype", choices=["f16", "f32"], default="f16", help="tensor dtype (default f16)")
-    e.add_argument("--imgsz", type=int, default=None, help="imgsz metadata (default: the checkpoint's training size)")
+    e.add_argument("--imgsz", type=int, default=None,
+                   help="imgsz metadata (default: the size finetune recorded in the checkpoint, else its "
+                   "training size)")
     e.set_defaults(func=_export)
 
     c = sub.add_parser(

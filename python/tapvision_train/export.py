@@ -26,12 +26,37 @@ def class_names(model) -> list[str]:
     return [str(n) for n in names]
 
 
+# The checkpoint key under which the companion records the size the engine runs the model's
+# frames at (ultralytics ignores keys it does not know).
+RUN_IMGSZ_KEY = "tapvision_run_imgsz"
+
+
+def stamp_run_imgsz(pt: str | Path, imgsz: int) -> None:
+    """Record in checkpoint ``pt`` the input size the engine will run it at: a model trained on
+    native-scale crops (``imgsz`` 384) runs whole 640x360 frames at 640."""
+    import torch
+
+    ckpt = torch.load(str(pt), map_location="cpu", weights_only=False)
+    ckpt[RUN_IMGSZ_KEY] = int(imgsz)
+    tmp = Path(str(pt) + ".tmp")
+    torch.save(ckpt, tmp)
+    tmp.replace(pt)
+
+
+def run_imgsz(ckpt: dict) -> int:
+    """The size to write into the weights' metadata: the one recorded by ``stamp_run_imgsz``
+    (fine-tuning does), else the checkpoint's training size, else 640."""
+    if ckpt.get(RUN_IMGSZ_KEY):
+        return int(ckpt[RUN_IMGSZ_KEY])
+    sz = (ckpt.get("train_args") or {}).get("imgsz", 640)
+    return int(max(sz) if isinstance(sz, (list, tuple)) else sz)
+
+
 def export(pt: str | Path, out: str | Path, dtype: str = "f16", imgsz: int | None = None) -> Path:
-    """Write ``out`` from checkpoint ``pt``. ``imgsz`` defaults to the checkpoint's training size."""
+    """Write ``out`` from checkpoint ``pt``. ``imgsz`` defaults to ``run_imgsz`` of the checkpoint."""
     model, ckpt = load_pt(pt)
     if imgsz is None:
-        sz = (ckpt.get("train_args") or {}).get("imgsz", 640)
-        imgsz = int(max(sz) if isinstance(sz, (list, tuple)) else sz)
+        imgsz = run_imgsz(ckpt)
     names = class_names(model)
     nc = int(model.yaml.get("nc", len(names)))
     if len(names) != nc:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import subprocess
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -17,6 +18,7 @@ from conftest import MODELS, tapvision_bin
 from tapvision_train import augment, finetune as ft
 from tapvision_train.augment import BlurNoise, add_blur_noise
 from tapvision_train.cli import build_parser, main
+from tapvision_train.export import RUN_IMGSZ_KEY
 from tapvision_train.weights import load_weights
 
 BUNDLED = MODELS / "yolov8n-rubber.safetensors"
@@ -85,6 +87,19 @@ def test_finetune_trains_exports_and_the_engine_evaluates_it(tuned, tmp_path):
         assert all(c["n_gt"] >= 1 and 0.0 <= c["ap50"] <= 1.0 for c in classes.values()), classes
 
 
+def test_the_run_checkpoints_export_at_the_run_size(tuned, tmp_path):
+    # `export best.pt` without --imgsz, as a user re-exports a fine-tuned run: the size finetune
+    # recorded (the start weights' 640), not the training size (192)
+    _, _, run, _, _ = tuned
+    for pt in ("best.pt", "last.pt"):
+        assert torch.load(run / "weights" / pt, weights_only=False)[RUN_IMGSZ_KEY] == 640
+    out = tmp_path / "again.safetensors"
+    assert main(["export", str(run / "weights" / "best.pt"), str(out)]) == 0
+    assert load_weights(out)[1]["imgsz"] == "640"
+    assert main(["export", str(run / "weights" / "best.pt"), str(tmp_path / "x.safetensors"), "--imgsz", "320"]) == 0
+    assert load_weights(tmp_path / "x.safetensors")[1]["imgsz"] == "320"
+
+
 def test_fliplr_is_refused_in_one_line(capsys):
     assert main(["finetune", "--data", "nowhere.yaml", "fliplr=0.5"]) == 1
     err = capsys.readouterr().err.strip()
@@ -122,7 +137,7 @@ def test_defaults_are_the_help_and_reach_training(tmp_path, monkeypatch, capsys)
 
         m, _ = load_checkpoint(model)
         seen.update(kw, data=data, state=m.state_dict())
-        return None
+        return SimpleNamespace(best=tmp_path / "no-best.pt", last=tmp_path / "no-last.pt")  # nothing trained
 
     monkeypatch.setattr(ft, "train", fake_train)
     data = tmp_path / "data.yaml"
