@@ -17,6 +17,7 @@ pub mod files;
 pub mod geometry;
 pub mod gpu;
 pub mod nn;
+pub mod stats;
 pub mod synth;
 
 pub use error::{Error, Result};

@@ -127,12 +127,8 @@ pub fn run(args: Args) -> Result<()> {
     let s = net.session(h, w)?;
     let flops = s.flops() as f64;
     let mut sorted = times.clone();
-    sorted.sort_by(|a, b| a.total_cmp(b));
-    let median = if sorted.len() % 2 == 1 {
-        sorted[sorted.len() / 2]
-    } else {
-        (sorted[sorted.len() / 2 - 1] + sorted[sorted.len() / 2]) / 2.0
-    };
+    // sorts `sorted` too, for the min and max below
+    let median = crate::stats::median(&mut sorted).unwrap_or(f64::NAN);
     // Per-layer table from one profiled pass (after a warm profiled pass).
     let prof = Profiler::new(&gpu, s.dispatches().len());
     prof.run(s.dispatches())?;

@@ -131,19 +131,6 @@ pub fn load_rgb(path: &Path) -> Result<image::RgbImage> {
     Ok(img.to_rgb8())
 }
 
-fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    v.sort_by(|a, b| a.total_cmp(b));
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        (v[n / 2 - 1] + v[n / 2]) / 2.0
-    }
-}
-
 fn stem_of(path: &Path) -> String {
     path.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| "image".into())
 }
@@ -232,7 +219,8 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    let col = |f: fn(&StageTimings) -> f64| median(&mut times.iter().map(f).collect::<Vec<_>>());
+    let col =
+        |f: fn(&StageTimings) -> f64| crate::stats::median(&mut times.iter().map(f).collect::<Vec<_>>()).unwrap_or(0.0);
     println!(
         "{} images, {} detections; median ms per stage: pre-process {:.1}, forward {:.1}, decode+NMS {:.1}, masks {:.1} (total {:.1}) → {}",
         images.len(),

@@ -166,12 +166,7 @@ pub fn summarize(group: &str, samples: &[&SampleResult]) -> PoseSummary {
     let (mean, std) = mean_std(&ok);
     let (mean_returned, std_returned) = mean_std(&ret);
     let mut offsets: Vec<f64> = ret.iter().map(|r| r.axis_offset_mm).filter(|v| v.is_finite()).collect();
-    offsets.sort_by(f64::total_cmp);
-    let median_axis_offset_mm = match offsets.len() {
-        0 => f64::NAN,
-        n if n % 2 == 1 => offsets[n / 2],
-        n => 0.5 * (offsets[n / 2 - 1] + offsets[n / 2]),
-    };
+    let median_axis_offset_mm = crate::stats::median(&mut offsets).unwrap_or(f64::NAN);
     let ta = samples.len();
     PoseSummary {
         group: group.to_string(),
