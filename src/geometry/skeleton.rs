@@ -245,11 +245,23 @@ fn fit_with_shared_shape(
         let centres = used.iter().map(|&k| circles[k].filter(in_range).unwrap_or(placed[k].unwrap()).center);
         trunk_shape::refine(&sparse, trunk_shape::SharedFit::start(centres.collect(), &radius, 0.0, 0.0), false)
     });
-    let kept: Vec<Vec<[f64; 2]>> = match &first_round {
-        Some(r) => r.inliers(&all, 3.0, opts.min_points),
-        None => all.iter().map(|(p, _)| p.to_vec()).collect(),
+    let inliers: Vec<Option<Vec<[f64; 2]>>> = match &first_round {
+        // Judged against the centre the neighbouring slices agree on: a slice's own centre is
+        // free, and in an edge slice of 20-odd points it follows a few background points.
+        Some(r) => trunk_shape::SharedFit { centres: neighbour_median(&r.centres, 2), ..r.clone() }.inliers(
+            &all,
+            3.0,
+            opts.min_points,
+        ),
+        None => all.iter().map(|(p, _)| Some(p.to_vec())).collect(),
     };
-    let slices: Vec<trunk_shape::Slice> = kept.iter().zip(&all).map(|(p, (_, h))| (p.as_slice(), *h)).collect();
+    // From here on only the slices with enough points near the first fit take part.
+    let part: Vec<usize> = (0..used.len()).filter(|&j| inliers[j].is_some()).collect();
+    let first_round =
+        first_round.map(|r| trunk_shape::SharedFit { centres: part.iter().map(|&j| r.centres[j]).collect(), ..r });
+    let used: Vec<usize> = part.iter().map(|&j| used[j]).collect();
+    let kept: Vec<Vec<[f64; 2]>> = inliers.into_iter().flatten().collect();
+    let slices: Vec<trunk_shape::Slice> = kept.iter().zip(&used).map(|(p, &k)| (p.as_slice(), height(k))).collect();
     let round = first_round.and_then(|r| trunk_shape::refine(&slices, r, false));
     let (s0, phi0) = ((0.5 * shape.ratio.ln()).max(-0.9), shape.major_dir[1].atan2(shape.major_dir[0]));
     let centres = used.iter().map(|&k| placed[k].unwrap().center).collect();
@@ -293,6 +305,22 @@ fn fit_with_shared_shape(
     Ok(fits)
 }
 
+/// Each point replaced by the component-wise median of itself and its `reach` neighbours on
+/// either side (fewer at the ends).
+fn neighbour_median(points: &[[f64; 2]], reach: usize) -> Vec<[f64; 2]> {
+    (0..points.len())
+        .map(|j| {
+            let window = &points[j.saturating_sub(reach)..(j + reach + 1).min(points.len())];
+            let mut m = [0.0; 2];
+            for (axis, v) in m.iter_mut().enumerate() {
+                let mut xs: Vec<f64> = window.iter().map(|p| p[axis]).collect();
+                *v = crate::stats::median(&mut xs).unwrap_or(f64::NAN);
+            }
+            m
+        })
+        .collect()
+}
+
 /// Fit the skeleton of a trunk cloud; `Err(reason)` when it cannot be done.
 pub fn fit_skeleton(points: &[[f64; 3]], opts: &SkeletonOptions) -> Result<Skeleton, String> {
     if points.len() < opts.min_points * opts.min_slices {
@@ -330,7 +358,10 @@ pub fn fit_skeleton(points: &[[f64; 3]], opts: &SkeletonOptions) -> Result<Skele
             s.rejected = Some(format!("{} points < {}", b.len(), opts.min_points));
         } else {
             match fit {
-                None => s.rejected = Some("fit failed (not an ellipse or degenerate)".into()),
+                None => {
+                    s.rejected =
+                        Some("fit failed (not an ellipse, degenerate, or too few points on the trunk's surface)".into())
+                }
                 Some(f) if !in_range(&f) => {
                     s.rejected = Some(format!("radius {:.1} mm outside {:?}", f.radius, opts.radius_range))
                 }

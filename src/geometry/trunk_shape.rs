@@ -66,9 +66,10 @@ impl SharedFit {
     }
 
     /// Each slice's points within `k_sigma` robust standard deviations (1.4826 × the median
-    /// absolute Sampson distance over all points) of this fit; a slice that would keep fewer
-    /// than `min_points` keeps all of its points.
-    pub fn inliers(&self, slices: &[Slice], k_sigma: f64, min_points: usize) -> Vec<Vec<[f64; 2]>> {
+    /// absolute Sampson distance over all points) of this fit; `None` for a slice that would keep
+    /// fewer than `min_points`: kept whole, it would bring back the very points found far off,
+    /// and the shared shape is fitted to every slice's points at once.
+    pub fn inliers(&self, slices: &[Slice], k_sigma: f64, min_points: usize) -> Vec<Option<Vec<[f64; 2]>>> {
         let dist: Vec<Vec<f64>> = slices
             .iter()
             .enumerate()
@@ -79,7 +80,7 @@ impl SharedFit {
             .collect();
         let mut all: Vec<f64> = dist.iter().flatten().copied().collect();
         if all.is_empty() {
-            return slices.iter().map(|(p, _)| p.to_vec()).collect();
+            return slices.iter().map(|(p, _)| Some(p.to_vec())).collect();
         }
         let mid = all.len() / 2;
         let median = *all.select_nth_unstable_by(mid, f64::total_cmp).1;
@@ -89,11 +90,7 @@ impl SharedFit {
             .zip(&dist)
             .map(|((pts, _), d)| {
                 let kept: Vec<[f64; 2]> = pts.iter().zip(d).filter(|(_, &e)| e <= limit).map(|(p, _)| *p).collect();
-                if kept.len() >= min_points {
-                    kept
-                } else {
-                    pts.to_vec()
-                }
+                (kept.len() >= min_points).then_some(kept)
             })
             .collect()
     }
@@ -348,5 +345,34 @@ mod tests {
             let analytic: f64 = (0..3).map(|j| dm[j] * dmg[q][j]).sum();
             assert!((num - analytic).abs() < 1e-6 * (1.0 + num.abs()), "shared {q}: {num} vs {analytic}");
         }
+    }
+
+    /// A slice left with fewer than `min_points` near the fit is left out, not kept whole with
+    /// the points the fit found far off.
+    #[test]
+    fn a_slice_with_too_few_inliers_is_left_out() {
+        let fit = SharedFit {
+            centres: vec![[0.0, 0.0]; 2],
+            r: [100.0, 0.0],
+            h_mid: 0.0,
+            h_half: 1.0,
+            s: 0.0,
+            phi: 0.0,
+            cost: 0.0,
+            points: 0,
+        };
+        let on = |k: usize, dr: f64| {
+            let t = 0.05 * k as f64;
+            [(100.0 + dr) * t.cos(), (100.0 + dr) * t.sin()]
+        };
+        // slice 0: 40 points within ±1 mm; slice 1: 15 on the surface, 10 80 mm outside
+        let a: Vec<[f64; 2]> = (0..40).map(|k| on(k, if k % 2 == 0 { 1.0 } else { -1.0 })).collect();
+        let b: Vec<[f64; 2]> = (0..25).map(|k| on(k, if k < 15 { 0.5 } else { 80.0 })).collect();
+        let kept = fit.inliers(&[(&a, 0.0), (&b, 20.0)], 3.0, 20);
+        assert_eq!(kept[0].as_ref().map(Vec::len), Some(40));
+        assert!(kept[1].is_none(), "{:?}", kept[1].as_ref().map(Vec::len));
+        // with a lower minimum the slice keeps its 15 surface points only
+        let kept = fit.inliers(&[(&a, 0.0), (&b, 20.0)], 3.0, 10);
+        assert_eq!(kept[1].as_ref().map(Vec::len), Some(15));
     }
 }
