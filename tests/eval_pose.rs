@@ -88,6 +88,15 @@ fn known_errors_and_success_rule() {
     }
     // Over the two samples that returned poses: ez = 1 and 3 ⇒ mean 2, population σ 1.
     assert!((s.mean_returned[2] - 2.0).abs() < 1e-9 && (s.std_returned[2] - 1.0).abs() < 1e-9);
+
+    // How the failures fail: ez 3 mm and a 4.5° tilt are near misses (within 4 mm, 8°), ez 4.5 mm
+    // and a 9° tilt gross, a failed status and a missing file no result; the successes not at all.
+    let gross_z = evaluate_sample("gross z", &t, Some(&estimate([0.0, 0.0, 4.5], 0.0)));
+    let gross_a = evaluate_sample("gross a", &t, Some(&estimate([0.0, 0.0, 0.0], 9.0)));
+    let all = [&good, &far, &tilted, &gross_z, &gross_a, &failed, &missing];
+    let f = summarize("all", &all).failures;
+    assert_eq!((f.no_result, f.near_miss, f.gross), (2, 2, 2), "{f:?}");
+    assert!(good.near() && far.near() && tilted.near() && !gross_z.near() && !gross_a.near() && !failed.near());
 }
 
 #[test]

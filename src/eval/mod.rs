@@ -8,4 +8,4 @@ pub mod pose;
 pub mod report;
 
 pub use coco::{evaluate, DetectionMetrics, ImagePair, IouKind};
-pub use pose::{evaluate_sample, summarize, PoseSummary, PosesFile, SampleResult};
+pub use pose::{evaluate_sample, summarize, FailureKinds, PoseSummary, PosesFile, SampleResult};

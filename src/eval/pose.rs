@@ -142,6 +142,29 @@ pub struct PoseSummary {
     /// Median of the samples' `axis_offset_mm` over those that returned poses (the median, so
     /// that a few lines on the wrong trunk do not hide the bias of the rest). NaN when none did.
     pub median_axis_offset_mm: f64,
+    /// How the TA − TS failures fail.
+    pub failures: FailureKinds,
+}
+
+/// The failed samples of a group by how far they are from success: where training has to gain.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct FailureKinds {
+    /// No poses: a failed status (no trunk or tapped area detected, too few points…) or no file.
+    pub no_result: usize,
+    /// Poses whose every mean error is within twice its limit (4 mm, 8°): a line a little off.
+    pub near_miss: usize,
+    /// Poses with some mean error beyond twice its limit: a line on the wrong trunk, a broken
+    /// panel mask, a misplaced mark.
+    pub gross: usize,
+}
+
+impl SampleResult {
+    /// Within twice the success limits on every error (not necessarily a failure).
+    pub fn near(&self) -> bool {
+        self.returned
+            && self.mean_err[..3].iter().all(|&e| e <= 2.0 * MAX_POS_ERR_MM)
+            && self.mean_err[3..].iter().all(|&e| e <= 2.0 * MAX_ANGLE_ERR_DEG)
+    }
 }
 
 fn mean_std(rows: &[&SampleResult]) -> ([f64; 6], [f64; 6]) {
@@ -167,6 +190,15 @@ pub fn summarize(group: &str, samples: &[&SampleResult]) -> PoseSummary {
     let (mean_returned, std_returned) = mean_std(&ret);
     let mut offsets: Vec<f64> = ret.iter().map(|r| r.axis_offset_mm).filter(|v| v.is_finite()).collect();
     let median_axis_offset_mm = crate::stats::median(&mut offsets).unwrap_or(f64::NAN);
+    let failed = samples.iter().filter(|r| !r.success);
+    let failures = failed.fold(FailureKinds::default(), |mut f, r| {
+        match (r.returned, r.near()) {
+            (false, _) => f.no_result += 1,
+            (true, true) => f.near_miss += 1,
+            (true, false) => f.gross += 1,
+        }
+        f
+    });
     let ta = samples.len();
     PoseSummary {
         group: group.to_string(),
@@ -179,5 +211,6 @@ pub fn summarize(group: &str, samples: &[&SampleResult]) -> PoseSummary {
         mean_returned,
         std_returned,
         median_axis_offset_mm,
+        failures,
     }
 }

@@ -100,6 +100,13 @@ pub fn table4(rows: &[PoseSummary]) -> String {
             if r.median_axis_offset_mm.is_nan() { "-".into() } else { format!("{:+.2}", r.median_axis_offset_mm) },
         ));
     }
+    if let Some(r) = rows.first() {
+        let f = r.failures;
+        s.push_str(&format!(
+            "failures ({}): {} no result, {} near misses (every error within twice its limit: 4 mm, 8°), {} gross\n",
+            r.group, f.no_result, f.near_miss, f.gross
+        ));
+    }
     s.push_str("(errors: mean ± population σ of the per-sample means over the successful samples;\n");
     s.push_str(" dh: median over the samples that returned poses of the line's mean offset along the true\n");
     s.push_str(" trunk axis, + up: a model that draws the line too high or too low)\n");
