@@ -243,3 +243,45 @@ fn sparse_label_polygons_are_fitted_through_their_vertices() {
     assert!(with.iter().zip(half_paper).all(|(m, h)| *m <= h), "{with:?}");
     assert!(with[1] < 0.8 * without[1] && with[4] < 0.9 * without[4], "with {with:?}, without {without:?}");
 }
+
+#[test]
+fn each_class_uses_its_highest_scoring_instance() {
+    // A decoy of every class on the background (the image's top-left corner): scored below the
+    // true instances it changes nothing, neither the cloud nor the poses; a decoy trunk scored
+    // above the true one is the trunk the cloud is taken from.
+    let gpu = Gpu::new().unwrap();
+    let scene = Scene::random(0, 1.0);
+    let frame = scene.render();
+    let (w, h) = (scene.rig.color.width, scene.rig.color.height);
+    let opts = PoseOptions::default();
+    let base = solve_frame(&gpu, &scene.rig, (w, h), &frame.depth, &frame.detections, &opts);
+    assert!(base.ok(), "{:?}", base.failure);
+    let decoy = |class_id: u32, score: f32| {
+        let mut data = vec![0u8; (w * h) as usize];
+        for y in 0..h / 5 {
+            for x in 0..w / 8 {
+                data[(y * w + x) as usize] = 1;
+            }
+        }
+        let mask = tapvision::detect::Mask { width: w, height: h, data };
+        let box_xyxy = [0.0, 0.0, (w / 8) as f32, (h / 5) as f32];
+        tapvision::detect::Detection {
+            class_id,
+            class_name: String::new(),
+            score,
+            box_xyxy,
+            mask: Some(mask),
+            outline: None,
+        }
+    };
+    let lowest = frame.detections.iter().map(|d| d.score).fold(f32::INFINITY, f32::min);
+    let mut below = frame.detections.clone();
+    below.extend((0..4).map(|c| decoy(c, lowest - 0.01)));
+    let r = solve_frame(&gpu, &scene.rig, (w, h), &frame.depth, &below, &opts);
+    assert!(r.ok() && r.trunk_points == base.trunk_points && r.poses == base.poses, "{:?}", r.failure);
+    let mut above = frame.detections.clone();
+    above.push(decoy(1, 2.0));
+    let r = solve_frame(&gpu, &scene.rig, (w, h), &frame.depth, &above, &opts);
+    // (the cloud keeps the tapped area's points, which the decoy does not move)
+    assert!(r.trunk_points.len() < base.trunk_points.len(), "{} points", r.trunk_points.len());
+}

@@ -295,7 +295,8 @@ fn solve_inner(
 
     // 1-2. Registration, the depth-in-colour map and the trunk cloud: pass-through around the
     // median trunk depth, voxel down-sampling (GPU), then the radius filter.
-    let mut bits = class_bits(dets, color_size.0, color_size.1).map_err(e)?;
+    let chosen: Vec<&Detection> = [Some(tapped), Some(trunk), start, end].into_iter().flatten().collect();
+    let mut bits = class_bits(&chosen, color_size.0, color_size.1).map_err(e)?;
     // The tapped area is part of the trunk's surface: count it in the trunk cloud even where the
     // trunk mask leaves it out (a network trained on overlapping instance masks learns a trunk with
     // a hole there, which leaves the slices through the panel with two short arcs).

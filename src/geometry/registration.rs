@@ -4,7 +4,7 @@
 //! map (z-buffered splat) used to lift colour pixels (the tapping line) to 3D.
 use super::camera::Rig;
 use super::depth::DepthImage;
-use crate::detect::{Detection, Mask};
+use crate::detect::Detection;
 use crate::error::{Error, Result};
 use crate::gpu::{groups_1d, Gpu, Kernel};
 
@@ -23,19 +23,17 @@ pub const HIST_BINS: u32 = 8192;
 /// Class bits are stored 4 per pixel, 8 pixels per word (pixel i in bits 4·(i mod 8) ..).
 pub const PIXELS_PER_WORD: usize = 8;
 
-/// Per colour pixel the class bits of the chosen instance per class, packed
-/// ([`PIXELS_PER_WORD`]): the highest-scoring detection of each class with a mask at colour
-/// resolution (one tree per frame). Only each detection's box is visited (masks are cropped to
-/// their boxes; labels' boxes are their masks' tight boxes).
-pub fn class_bits(detections: &[Detection], width: u32, height: u32) -> Result<Vec<u32>> {
+/// Per colour pixel the class bits of the given detections (the caller's chosen instance per
+/// class: one tree per frame), packed ([`PIXELS_PER_WORD`]); a detection without a mask adds
+/// nothing. Only each detection's box is visited (masks are cropped to their boxes; labels'
+/// boxes are their masks' tight boxes).
+pub fn class_bits(detections: &[&Detection], width: u32, height: u32) -> Result<Vec<u32>> {
     let mut words = vec![0u32; (width as usize * height as usize).div_ceil(PIXELS_PER_WORD)];
-    for class in 0..4u32 {
-        let best = detections
-            .iter()
-            .filter(|d| d.class_id == class && d.mask.is_some())
-            .max_by(|a, b| a.score.total_cmp(&b.score));
-        let Some(det) = best else { continue };
-        let m: &Mask = det.mask.as_ref().unwrap();
+    for det in detections {
+        let (Some(m), class) = (det.mask.as_ref(), det.class_id) else { continue };
+        if class >= 4 {
+            continue;
+        }
         if m.width != width || m.height != height {
             return Err(Error::input(format!(
                 "{} mask is {}x{}, the colour image is {}x{}",
