@@ -1,4 +1,5 @@
-//! Small statistics shared by the reports (`tapvision eval`, `detect`, `bench`).
+//! Small statistics shared across the crate (the reports of `eval`, `detect` and `bench`, the
+//! skeleton's neighbour median).
 
 /// The median of `values` (the mean of the two middle values for an even count), `None` for an
 /// empty slice. Sorts `values` in place; NaNs sort last (`f64::total_cmp`), so filter them first

@@ -114,8 +114,7 @@ pub fn evaluate_sample(id: &str, truth: &Truth, est: Option<&PosesFile>) -> Samp
     r.axis_offset_mm = along / n;
     r.returned = true;
     r.n_points = est.poses.len();
-    r.success =
-        r.mean_err[..3].iter().all(|&e| e <= MAX_POS_ERR_MM) && r.mean_err[3..].iter().all(|&e| e <= MAX_ANGLE_ERR_DEG);
+    r.success = r.within_limits(1.0);
     r
 }
 
@@ -158,12 +157,21 @@ pub struct FailureKinds {
     pub gross: usize,
 }
 
+/// A near miss is within this many times each success limit.
+pub const NEAR_MISS_FACTOR: f64 = 2.0;
+
 impl SampleResult {
-    /// Within twice the success limits on every error (not necessarily a failure).
-    pub fn near(&self) -> bool {
+    /// Every mean error within `factor` × its limit (1: the success rule, Eq. 10); false for a
+    /// sample without poses.
+    fn within_limits(&self, factor: f64) -> bool {
         self.returned
-            && self.mean_err[..3].iter().all(|&e| e <= 2.0 * MAX_POS_ERR_MM)
-            && self.mean_err[3..].iter().all(|&e| e <= 2.0 * MAX_ANGLE_ERR_DEG)
+            && self.mean_err[..3].iter().all(|&e| e <= factor * MAX_POS_ERR_MM)
+            && self.mean_err[3..].iter().all(|&e| e <= factor * MAX_ANGLE_ERR_DEG)
+    }
+
+    /// Within [`NEAR_MISS_FACTOR`] × the success limits on every error (not necessarily a failure).
+    pub fn near(&self) -> bool {
+        self.within_limits(NEAR_MISS_FACTOR)
     }
 }
 

@@ -1,7 +1,7 @@
 //! Text tables in the form of the paper's Table 3 (detection and segmentation per scene) and
 //! Table 4 (tapping-pose estimation per scene).
 use super::coco::DetectionMetrics;
-use super::pose::PoseSummary;
+use super::pose::{PoseSummary, MAX_ANGLE_ERR_DEG, MAX_POS_ERR_MM, NEAR_MISS_FACTOR};
 use crate::detect::CLASS_NAMES;
 
 fn pct(v: f64) -> String {
@@ -103,8 +103,14 @@ pub fn table4(rows: &[PoseSummary]) -> String {
     if let Some(r) = rows.first() {
         let f = r.failures;
         s.push_str(&format!(
-            "failures ({}): {} no result, {} near misses (every error within twice its limit: 4 mm, 8°), {} gross\n",
-            r.group, f.no_result, f.near_miss, f.gross
+            "failures ({}): {} no result, {} near misses (every error within {}× its limit: {} mm, {}°), {} gross\n",
+            r.group,
+            f.no_result,
+            f.near_miss,
+            NEAR_MISS_FACTOR,
+            NEAR_MISS_FACTOR * MAX_POS_ERR_MM,
+            NEAR_MISS_FACTOR * MAX_ANGLE_ERR_DEG,
+            f.gross
         ));
     }
     s.push_str("(errors: mean ± population σ of the per-sample means over the successful samples;\n");
