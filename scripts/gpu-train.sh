@@ -82,12 +82,9 @@ companion() { (cd "$REPO/python" && "${GUARD[@]}" "$PY" -c "$COMPANION" "$@"); }
 log "gpu-train: out $OUT, budget $MINUTES min, runs $RUNS, held-out family $HELD, dry run $DRY, python $PY"
 command -v nvidia-smi >/dev/null && nvidia-smi -L 2>&1 | tee -a "$LOG" || true
 df -h /dev/shm 2>&1 | tail -n 1 | sed 's/^/shared memory: /' | tee -a "$LOG" || true # data-loader workers pass batches through it
-if command -v xz > /dev/null; then
-    xz -dc "$BUNDLE/tapvision.xz" > "$W/tapvision"
-else # Python's lzma reads the same file where xz-utils is not installed
-    "$PY" -c 'import lzma, shutil, sys; shutil.copyfileobj(lzma.open(sys.argv[1]), open(sys.argv[2], "wb"))' \
-        "$BUNDLE/tapvision.xz" "$W/tapvision"
-fi
+# Python's lzma, as gpu-train-bundle.sh wrote it: xz-utils is not on every minimal machine.
+"$PY" -c 'import lzma, shutil, sys; shutil.copyfileobj(lzma.open(sys.argv[1]), open(sys.argv[2], "wb"))' \
+    "$BUNDLE/tapvision.xz" "$W/tapvision"
 chmod +x "$W/tapvision"
 "$W/tapvision" --version | tee -a "$LOG"
 if [ -n "$(ls "$BUNDLE"/wheels/*.whl 2>/dev/null)" ]; then
