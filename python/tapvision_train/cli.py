@@ -74,10 +74,14 @@ def _train(a: argparse.Namespace) -> int:
               nwd_pixels=not a.nwd_grid_units, coverage_masks=not a.stock_masks,
               label_convention=a.label_convention, **overrides)
     print(f"best checkpoint: {best_checkpoint(t)}")
+    if a.export_imgsz is not None:
+        from .export import stamp_run
+
+        stamp_run(t, a.export_imgsz)
     if a.export:
         from .export import export
 
-        print(f"exported: {export(best_checkpoint(t), a.export, dtype=a.dtype)}")
+        print(f"exported: {export(best_checkpoint(t), a.export, dtype=a.dtype, imgsz=a.export_imgsz)}")
     return 0
 
 
@@ -194,6 +198,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--no-plots", action="store_true", help="do not draw plots (no font download needed)")
     t.add_argument("--export", default=None, metavar="OUT.safetensors", help="export the best checkpoint when done")
     t.add_argument("--dtype", choices=["f16", "f32"], default="f16", help="dtype for --export (default f16)")
+    t.add_argument("--export-imgsz", type=int, default=None, metavar="N",
+                   help="the size the engine runs whole frames at, recorded in the run's best.pt and last.pt and "
+                   "written into --export (default: the training --imgsz; give 640 when training on `crops`)")
     t.add_argument("extra", nargs="*", metavar="key=value", help="further ultralytics training arguments")
     t.set_defaults(func=_train)
 

@@ -43,9 +43,17 @@ def stamp_run_imgsz(pt: str | Path, imgsz: int) -> None:
     tmp.replace(pt)
 
 
+def stamp_run(trainer, imgsz: int) -> None:
+    """Stamp ``imgsz`` into a finished run's best.pt and last.pt, so that a later ``export`` of
+    either without --imgsz writes the size the engine runs frames at, not the training size."""
+    for pt in (trainer.best, trainer.last):
+        if Path(pt).is_file():
+            stamp_run_imgsz(pt, imgsz)
+
+
 def run_imgsz(ckpt: dict) -> int:
     """The size to write into the weights' metadata: the one recorded by ``stamp_run_imgsz``
-    (fine-tuning does), else the checkpoint's training size, else 640."""
+    (finetune does, and train with --export-imgsz), else the checkpoint's training size, else 640."""
     if ckpt.get(RUN_IMGSZ_KEY):
         return int(ckpt[RUN_IMGSZ_KEY])
     sz = (ckpt.get("train_args") or {}).get("imgsz", 640)

@@ -110,13 +110,9 @@ def finetune(
         torch.save({"model": model.half(), "train_args": {"imgsz": start_imgsz}}, start)
         trainer = train(data=str(data), model=str(start), blur=blur, noise=noise, **args)
     run_imgsz = export_imgsz if export_imgsz is not None else start_imgsz
-    from .export import export as export_pt, stamp_run_imgsz
+    from .export import export as export_pt, stamp_run
 
-    # The run's checkpoints carry the size too, so a later `export best.pt` without --imgsz
-    # writes the size the engine runs frames at, not the crops' training size.
-    for pt in (trainer.best, trainer.last):
-        if Path(pt).is_file():
-            stamp_run_imgsz(pt, run_imgsz)
+    stamp_run(trainer, run_imgsz)
     out = None
     if export:
         out = export_pt(best_checkpoint(trainer), export, dtype=dtype, imgsz=run_imgsz)

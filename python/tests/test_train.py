@@ -16,7 +16,7 @@ from safetensors.torch import load_file, save_file
 from synthetic import NAMES, make_dataset
 
 from tapvision_train.cli import build_parser, main
-from tapvision_train.export import load_pt
+from tapvision_train.export import RUN_IMGSZ_KEY, load_pt
 from tapvision_train.loss import NWDBboxLoss
 from tapvision_train.reference import forward_export
 from tapvision_train.weights import load_weights, model_from_weights
@@ -26,6 +26,7 @@ def test_train_parser_defaults_are_the_papers():
     a = build_parser().parse_args(["train", "--data", "d.yaml"])
     assert (a.optimizer, a.lr0, a.momentum, a.weight_decay, a.batch, a.epochs) == ("SGD", 0.01, 0.937, 5e-4, 8, 300)
     assert a.nwd_ratio == 1.0 and a.nwd_constant == 12.8 and a.model == "models/yolov8n-rubber.yaml"
+    assert a.export_imgsz is None  # the export takes the training size unless told
     a = build_parser().parse_args(["train", "--data", "d.yaml", "--nwd-ratio", "0", "--pretrained", "x.pt", "cos_lr=True"])
     assert a.nwd_ratio == 0.0 and a.pretrained == "x.pt" and a.extra == ["cos_lr=True"]
 
@@ -39,7 +40,7 @@ def trained(tmp_path_factory):
         "train", "--data", str(data), "--model", str(MODELS / "yolov8n-rubber.yaml"),
         "--imgsz", "64", "--epochs", "2", "--batch", "4", "--workers", "0", "--device", "cpu",
         "--project", str(root / "runs"), "--name", "t", "--exist-ok", "--no-plots", "--seed", "0",
-        "--export", str(out), "amp=False",
+        "--export", str(out), "--export-imgsz", "96", "amp=False",
     ])
     assert rc == 0
     return root, root / "runs" / "t", out
@@ -79,7 +80,8 @@ def test_two_epochs_with_paper_settings(trained):
 def test_exported_checkpoint_round_trip(trained):
     root, run, out = trained
     tensors, meta = load_weights(out)
-    assert meta["imgsz"] == "64" and meta["names"] == '["tapped_area", "trunk", "start_area", "end_area"]'
+    # trained at 64, written with --export-imgsz: the size the engine is to run frames at
+    assert meta["imgsz"] == "96" and meta["names"] == '["tapped_area", "trunk", "start_area", "end_area"]'
     m, _ = load_pt(run / "weights" / "best.pt")
     assert set(tensors) == set(m.state_dict())
     # The checkpoint holds f16 weights, so the f16 file is lossless: identical outputs.
@@ -88,6 +90,15 @@ def test_exported_checkpoint_round_trip(trained):
     a, b = forward_export(m, x), forward_export(m2, x)
     for k in a:
         assert torch.equal(a[k], b[k]), k
+
+
+def test_the_run_checkpoints_export_at_the_export_size(trained, tmp_path):
+    # a later `export best.pt` without --imgsz writes the --export-imgsz the run recorded
+    _, run, _ = trained
+    for pt in ("best.pt", "last.pt"):
+        assert torch.load(run / "weights" / pt, weights_only=False)[RUN_IMGSZ_KEY] == 96
+    assert main(["export", str(run / "weights" / "last.pt"), str(tmp_path / "w.safetensors")]) == 0
+    assert load_weights(tmp_path / "w.safetensors")[1]["imgsz"] == "96"
 
 
 def _val_image(root) -> torch.Tensor:
