@@ -21,7 +21,7 @@ and a package registry are; the GPU machine then needs only the bundle, a Python
   wheels/ncnn-*.whl             ncnn at the pinned version for several CPython versions
   frames/NNNNNN/                held-out synthetic RGB-D frames (color.png, depth.png, camera.json)
   lib/libvulkan.so.1            this machine's Vulkan loader, used only where the device has none
-  gpu-check.sh, gpu-check.py, bench-peers.py   the runner and the helpers it imports
+  gpu-check.sh, vulkan-env.sh, gpu-check.py, bench-peers.py   the runner and what it uses
   manifest.json                 versions, file hashes and the agreement check below
 
 Before writing the manifest the builder checks, on one letterboxed frame per size, that the
@@ -476,7 +476,7 @@ def main(argv=None) -> int:
         loader = vulkan_loader(out / "lib")
         manifest["vulkan_loader"] = f"lib/libvulkan.so.1 (from {loader})" if loader else None
 
-        for f in ("gpu-check.sh", "gpu-check.py", "bench-peers.py"):
+        for f in ("gpu-check.sh", "vulkan-env.sh", "gpu-check.py", "bench-peers.py"):
             shutil.copy2(HERE / f, out / f)
         os.chmod(out / "gpu-check.sh", 0o755)
         files = sorted(p for p in out.rglob("*") if p.is_file() and p.name != "manifest.json")
