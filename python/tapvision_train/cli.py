@@ -1,7 +1,7 @@
 """tapvision's training companion: train YOLOv8n-rubber (or any ultralytics segmentation YAML) with
 the NWD box loss, export checkpoints to the engine's weights file, and make reference fixtures.
 
-    python -m tapvision_train {reference,train,finetune,export,crops,labelme} --help
+    python -m tapvision_train {reference,train,finetune,export,select,crops,labelme} --help
 """
 
 from __future__ import annotations
@@ -107,6 +107,14 @@ def _export(a: argparse.Namespace) -> int:
     from .export import export
 
     print(export(a.checkpoint, a.output, dtype=a.dtype, imgsz=a.imgsz))
+    return 0
+
+
+def _select(a: argparse.Namespace) -> int:
+    from .selection import select
+
+    select(a.candidates, a.sets, a.out, work=a.work, engine=a.engine, imgsz=a.imgsz, most=a.max, conf=a.conf,
+           report=a.report)
     return 0
 
 
@@ -262,6 +270,29 @@ def build_parser() -> argparse.ArgumentParser:
                    help="imgsz metadata (default: the size finetune recorded in the checkpoint, else its "
                    "training size)")
     e.set_defaults(func=_export)
+
+    s = sub.add_parser(
+        "select",
+        help="choose among checkpoints by the engine's pose success on held-out synthetic frames",
+        description="Export every candidate, run `tapvision pose --weights` on each selection set (a "
+        "`tapvision synth` data set no training set shares a seed with), score it with `tapvision eval` and "
+        "copy the weights of the candidate that solves the most frames over all sets to OUT; a tie goes to "
+        "the candidate listed first. Validation mask mAP, which picks ultralytics' best.pt, hardly sees the "
+        "one-pixel boundary shifts that decide a pose. A run folder stands for its best.pt and up to --max - 1 "
+        "epoch checkpoints of its second half (train with save_period=1 to keep them).",
+    )
+    s.add_argument("candidates", nargs="+", metavar="CANDIDATE",
+                   help="a checkpoint (.pt), a weights file (.safetensors) or a run folder (runs/segment/NAME)")
+    s.add_argument("--sets", nargs="+", required=True, metavar="DATA", help="selection sets (tapvision synth folders)")
+    s.add_argument("--out", required=True, metavar="OUT.safetensors", help="the chosen weights (a new file)")
+    s.add_argument("--work", required=True, help="a new or empty folder for the exports, poses and metrics")
+    s.add_argument("--report", default=None, metavar="FILE.json", help="every candidate's score per set (a new file)")
+    s.add_argument("--engine", default=None, help="the tapvision binary (default: $TAPVISION, else tapvision on PATH)")
+    s.add_argument("--imgsz", type=int, default=640,
+                   help="size the engine runs whole frames at, written into each export (default %(default)s)")
+    s.add_argument("--max", type=int, default=6, help="candidates per run folder (default %(default)s)")
+    s.add_argument("--conf", type=float, default=0.25, help="pose detection threshold (default %(default)s, as pose)")
+    s.set_defaults(func=_select)
 
     c = sub.add_parser(
         "crops",
