@@ -2,7 +2,8 @@
 # What scripts/gpu-train.sh needs on a GPU machine beside this repository, for a machine that has
 # PyTorch, OpenCV, NumPy, Pillow, PyYAML and Matplotlib but no package registry and no Rust
 # toolchain (docs/training-on-a-gpu.md): the stripped engine binary, xz-compressed (it renders the
-# training frames there), and the two wheels of the pins that such a machine lacks, ultralytics and
+# training frames there and scores the checkpoints), this machine's Vulkan loader (used there only
+# where the machine has none), and the two wheels of the pins that such a machine lacks, ultralytics and
 # ultralytics-thop (installed with --no-deps; polars, which ultralytics also names, is not needed by
 # the companion's trainer).
 #
@@ -35,11 +36,20 @@ strip -o "$W/tapvision" "${CARGO_TARGET_DIR:-target}/release/tapvision"
     "$W/tapvision" "$DIR/tapvision.xz"
 "$PY" -m pip download --quiet --no-deps --only-binary=:all: --no-cache-dir -d "$DIR/wheels" \
     "ultralytics==$ULTRALYTICS" "ultralytics-thop==$THOP"
+LOADER=null
+for d in /lib/x86_64-linux-gnu /usr/lib/x86_64-linux-gnu /usr/lib64 /usr/lib; do
+    if [ -e "$d/libvulkan.so.1" ]; then
+        mkdir -p "$DIR/lib"
+        cp "$(readlink -f "$d/libvulkan.so.1")" "$DIR/lib/libvulkan.so.1"
+        LOADER="\"$(basename "$(readlink -f "$d/libvulkan.so.1")")\""
+        break
+    fi
+done
 COMMIT=$(git rev-parse HEAD 2>/dev/null || echo unknown)
 DIRTY=$([ -z "$(git status --porcelain --untracked-files=no 2>/dev/null)" ] && echo false || echo true)
 cat > "$DIR/manifest.json" <<JSON
 {"schema": "tapvision-gpu-train-bundle/1", "commit": "$COMMIT", "dirty": $DIRTY,
- "ultralytics": "$ULTRALYTICS", "ultralytics_thop": "$THOP",
+ "ultralytics": "$ULTRALYTICS", "ultralytics_thop": "$THOP", "vulkan_loader": $LOADER,
  "tapvision_sha256": "$(sha256sum "$DIR/tapvision.xz" | cut -d' ' -f1)"}
 JSON
 bundle=$(du -sb "$DIR" | cut -f1)

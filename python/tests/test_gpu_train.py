@@ -1,8 +1,9 @@
 """scripts/gpu-train-bundle.sh and scripts/gpu-train.sh --dry-run: the GPU training path, taken on
 the CPU with a few frames (docs/training-on-a-gpu.md). The bundle is built as for a GPU machine
 (stripped engine binary, the pinned ultralytics wheels from PyPI); the dry run installs those
-wheels with --no-deps, renders, crops, fine-tunes both runs for one epoch with polars made
-unimportable, exports, and checks that the engine reads what it exported."""
+wheels with --no-deps, renders, crops, fine-tunes both runs for two epochs with polars made
+unimportable, chooses each run's checkpoint by the engine's pose success (on lavapipe), exports,
+and checks that the engine reads what it exported."""
 
 from __future__ import annotations
 
@@ -45,6 +46,9 @@ def test_bundle_holds_binary_and_pinned_wheels(bundle):
                       f"ultralytics_thop-{pins['ultralytics-thop']}-py3-none-any.whl"]
     with lzma.open(bundle / "tapvision.xz") as f:
         assert f.read(4) == b"\x7fELF"
+    # The Vulkan loader, for a GPU machine without one (the engine scores the checkpoints there).
+    assert manifest["vulkan_loader"].startswith("libvulkan.so.1")
+    assert (bundle / "lib" / "libvulkan.so.1").read_bytes()[:4] == b"\x7fELF"
     # An existing bundle folder is never overwritten.
     r = sh("scripts/gpu-train-bundle.sh", str(bundle))
     assert r.returncode == 2 and "not empty" in r.stderr
@@ -68,7 +72,22 @@ def test_dry_run_trains_exports_and_the_engine_reads_it(bundle, tmp_path):
         assert meta["imgsz"] == "640"  # trained on crops at 96, run by the engine on whole frames at 640
         assert tensors.keys() == bundled.keys()
         assert any(not torch.equal(tensors[k], bundled[k]) for k in bundled)  # the epoch changed it
-        assert len((out / f"results-{name}.csv").read_text().splitlines()) == 2  # header and one epoch
+        assert len((out / f"results-{name}.csv").read_text().splitlines()) == 3  # header and two epochs
+    # Each run's checkpoint was chosen by pose success on its selection sets, among best.pt and the
+    # later epochs, and the file says which it is.
+    assert summary["selection"]["on"] is True and summary["stage_s"]["select"] is not None
+    for name, sets in (("styles", ["all", "classic"]), ("no-background", ["background"])):
+        run = summary["runs"][name]
+        sel = run["selection"]
+        assert run["selection_note"] is None and sel["sets"] == sets
+        scored = [c for c in sel["candidates"] if c["same_as"] is None]
+        assert [c["label"] for c in sel["candidates"]][:1] == [f"{name}/best.pt"]
+        assert {c["checkpoint"] for c in sel["candidates"]} <= {"best.pt", "epoch1.pt"}
+        chosen = next(c for c in scored if c["label"] == sel["chosen"])
+        assert chosen["ts"] == max(c["ts"] for c in scored) and chosen["ta"] == sum(
+            summary["selection"]["frames"][k if k in ("all", "classic") else "held_out"] for k in sets)
+        assert run["from"] == chosen["checkpoint"]
+    assert "chosen: styles/" in (out / "gpu-train.log").read_text()
 
 
 def test_refusals_and_failures_are_visible(bundle, tmp_path):
@@ -98,13 +117,19 @@ def test_refusals_and_failures_are_visible(bundle, tmp_path):
 
 def test_a_run_past_the_deadline_is_stopped_and_its_last_epoch_kept(bundle, tmp_path):
     """A run that would outlast --minutes is stopped 30 s before the deadline; its last checkpoint is
-    exported and the engine reads it, and the exit status still says the run did not finish."""
+    exported and the engine reads it, and the exit status still says the run did not finish. The
+    machine has no Vulkan driver here (no ICD file that loads), as a GPU machine may have none: the
+    selection is left out and said so, and training goes on without it."""
     out = tmp_path / "out"
+    no_vulkan = {"VK_ICD_FILENAMES": str(tmp_path / "none.json"), "VK_DRIVER_FILES": str(tmp_path / "none.json")}
     r = sh("scripts/gpu-train.sh", "--out", str(out), "--bundle", str(bundle), "--dry-run", "--python", sys.executable,
-           "--runs", "styles", "--minutes", "2", env={**os.environ, "DRY_EPOCHS": "1000"})
+           "--runs", "styles", "--minutes", "2", env={**os.environ, "DRY_EPOCHS": "1000", **no_vulkan})
     assert r.returncode == 1, r.stdout[-3000:] + r.stderr[-3000:]
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["runs"] == {"styles": {"status": 124, "weights": "yolov8n-rubber-styles.safetensors", "from": "last.pt"}}
+    why = summary["selection"]["why_not"]
+    assert summary["selection"]["on"] is False and why.startswith("the engine found no Vulkan device: error: no GPU adapter")
+    assert summary["runs"] == {"styles": {"status": 124, "weights": "yolov8n-rubber-styles.safetensors", "from": "last.pt",
+                                          "selection": None, "selection_note": why}}
     assert summary["ok"] is False
     assert "exported its last checkpoint instead" in (out / "gpu-train.log").read_text()
     assert "cannot read" not in (out / "gpu-train.log").read_text()
