@@ -157,11 +157,15 @@ def select(items: list[str | Path], sets: list[str | Path], out: str | Path, wor
     work.mkdir(parents=True, exist_ok=True)
     seen: dict[str, str] = {}
     for i, c in enumerate(cands):
-        if c.path.suffix == ".safetensors":
-            c.weights = c.path
-        else:
-            c.weights = export(c.path, work / f"candidate-{i}.safetensors", imgsz=imgsz)
-        digest = tensor_digest(c.weights)
+        try:
+            if c.path.suffix == ".safetensors":
+                c.weights = c.path
+            else:
+                c.weights = export(c.path, work / f"candidate-{i}.safetensors", imgsz=imgsz)
+            digest = tensor_digest(c.weights)
+        except Exception as e:  # a damaged or foreign file: say which, in one line
+            detail = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+            raise ValueError(f"candidate {c.path} cannot be read as weights or a checkpoint: {detail}") from None
         if digest in seen:
             c.same_as = seen[digest]
             log(f"{c.label}: the same weights as {c.same_as}")

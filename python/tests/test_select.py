@@ -131,6 +131,12 @@ def test_bad_input_is_one_line_and_nothing_is_overwritten(tmp_path, engine, sets
     err = fails(a, broken, work="w2")
     assert "exit status 1" in err and "no Vulkan adapter" in err
     assert "does not exist" in fails(tmp_path / "none.pt", work="w3")
+    damaged = tmp_path / "damaged.pt"
+    damaged.write_bytes(b"not a checkpoint")
+    assert "damaged.pt cannot be read as weights or a checkpoint" in fails(a, damaged, work="w5")
+    cut = tmp_path / "cut.safetensors"
+    cut.write_bytes(a.read_bytes()[:40])
+    assert "cut.safetensors cannot be read" in fails(cut, work="w6")
     assert not Path(new).exists()
     assert run(a, work="w4") == (0, "")
     assert Path(new).read_bytes() == a.read_bytes()
