@@ -36,15 +36,14 @@ strip -o "$W/tapvision" "${CARGO_TARGET_DIR:-target}/release/tapvision"
     "$W/tapvision" "$DIR/tapvision.xz"
 "$PY" -m pip download --quiet --no-deps --only-binary=:all: --no-cache-dir -d "$DIR/wheels" \
     "ultralytics==$ULTRALYTICS" "ultralytics-thop==$THOP"
+source scripts/vulkan-env.sh
 LOADER=null
-for d in /lib/x86_64-linux-gnu /usr/lib/x86_64-linux-gnu /usr/lib64 /usr/lib; do
-    if [ -e "$d/libvulkan.so.1" ]; then
-        mkdir -p "$DIR/lib"
-        cp "$(readlink -f "$d/libvulkan.so.1")" "$DIR/lib/libvulkan.so.1"
-        LOADER="\"$(basename "$(readlink -f "$d/libvulkan.so.1")")\""
-        break
-    fi
-done
+if lib=$(lib_path libvulkan.so.1); then
+    lib=$(readlink -f "$lib")
+    mkdir -p "$DIR/lib"
+    cp "$lib" "$DIR/lib/libvulkan.so.1"
+    LOADER="\"$(basename "$lib")\""
+fi
 COMMIT=$(git rev-parse HEAD 2>/dev/null || echo unknown)
 DIRTY=$([ -z "$(git status --porcelain --untracked-files=no 2>/dev/null)" ] && echo false || echo true)
 cat > "$DIR/manifest.json" <<JSON

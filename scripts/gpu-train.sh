@@ -125,8 +125,12 @@ if [ "$SELECT" = 1 ]; then
         fi
     fi
 fi
-[ "$SELECT" = 1 ] && log "checkpoints chosen by pose success among up to $CANDIDATES per run" ||
+if [ "$SELECT" = 1 ]; then
+    log "checkpoints chosen by pose success among up to $CANDIDATES per run"
+else
+    SELECT_S=0 # nothing to keep time for
     log "no selection ($SELECT_WHY): each run keeps best.pt"
+fi
 stage_end setup
 
 if [ "$DRY" = 1 ]; then
@@ -183,7 +187,7 @@ stage_end data
 declare -A DATA=([styles]=$W/styles/mix.yaml [held-out]=$W/held-out/train.yaml)
 declare -A NAME=([styles]=styles [held-out]=no-$HELD)
 if [ "$DRY" = 0 ]; then
-    left=$((DEADLINE - $(date +%s) - RESERVE_S - (SELECT == 1 ? SELECT_S : 0)))
+    left=$((DEADLINE - $(date +%s) - RESERVE_S - SELECT_S))
     [ "$left" -ge 60 ] || { log "only $left s left for training after the data: raise --minutes"; exit 1; }
     HOURS=$(awk -v s="$left" 'BEGIN { printf "%.4f", s / 3600 }')
     TRAIN_ARGS=(--epochs 300 --patience 300 "time=$HOURS" amp=False)
@@ -192,7 +196,7 @@ fi
 # Every epoch's checkpoint is kept for the selection.
 [ "$SELECT" = 1 ] && TRAIN_ARGS+=(save_period=1)
 declare -A PID=()
-stop_in=$((DEADLINE - $(date +%s) - STOP_S - (SELECT == 1 ? SELECT_S : 0)))
+stop_in=$((DEADLINE - $(date +%s) - STOP_S - SELECT_S))
 GUARD=(timeout -s TERM "$((stop_in > 1 ? stop_in : 1))") # (timeout 0 would mean none)
 for r in ${RUNS//,/ }; do
     n=${NAME[$r]}

@@ -6,18 +6,22 @@
 #
 # LIBDIR may hold a libvulkan.so.1; an ICD file, when one is needed, is written into WORKDIR.
 # Exports LD_LIBRARY_PATH, VK_ICD_FILENAMES and VK_DRIVER_FILES as needed and sets vk_setup to a
-# sentence saying what it did.
+# sentence saying what it did. lib_path NAME prints where the dynamic linker finds a library.
 
-has_lib() {  # has_lib NAME: the dynamic linker finds NAME
+lib_path() {  # lib_path NAME: print where the dynamic linker finds NAME; fail if nowhere
     local c
     for c in ldconfig /sbin/ldconfig /usr/sbin/ldconfig; do
-        if command -v "$c" >/dev/null 2>&1; then "$c" -p 2>/dev/null | grep -q "[[:space:]]$1 "; return; fi
+        if command -v "$c" >/dev/null 2>&1; then
+            "$c" -p 2>/dev/null | awk -v n="$1" '$1 == n { print $NF; found = 1; exit } END { exit !found }'
+            return
+        fi
     done
     for c in /lib/x86_64-linux-gnu /usr/lib/x86_64-linux-gnu /usr/lib64 /usr/lib /lib64; do
-        [ -e "$c/$1" ] && return 0
+        [ -e "$c/$1" ] && { echo "$c/$1"; return 0; }
     done
     return 1
 }
+has_lib() { lib_path "$1" > /dev/null; }  # has_lib NAME: the dynamic linker finds NAME
 
 vulkan_env() {
     local libdir=$1 workdir=$2 have_icd=0 f
