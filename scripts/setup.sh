@@ -34,29 +34,49 @@ if [ "${1:-}" = "--python" ]; then
         pip_install() { "$VENV/bin/pip" install -q --no-cache-dir --no-warn-conflicts -c "$CONSTRAINTS" "$@"; }
         pip_install "pip==$(pin pip)" "packaging==$(pin packaging)"
         avail_gb=$(df -Pk "$VENV" | awk 'NR==2 {print int($4 / 1048576)}')
-        if [ "$avail_gb" -lt 8 ]; then
-            echo "setup: warning: ${avail_gb} GB free where $VENV lives; torch and its CUDA libraries need about 7 GB" >&2
+        if [ "$avail_gb" -lt 6 ]; then
+            echo "setup: warning: ${avail_gb} GB free where $VENV lives; torch and its CUDA libraries need about 5 GB" \
+                "(TAPVISION_VENV=<folder> puts the environment on another disk)" >&2
         fi
         # PyPI's Linux torch wheel pulls ~3.5 GB of CUDA wheels. Installed in one pip command, all of
-        # them sit on disk (downloaded) beside their unpacked copies, ~10 GB at the peak. Installing
-        # torch first and then its requirements one at a time, without pip's cache, keeps the peak
-        # near the installed size.
-        if [ "$("$VENV/bin/python" -c 'import torch; print(torch.__version__.split("+")[0])' 2>/dev/null)" != "$(pin torch)" ]; then
-            pip_install --no-deps "torch==$(pin torch)"
-            "$VENV/bin/python" - <<'PY' | while read -r requirement; do pip_install "$requirement"; done
-from importlib.metadata import requires
-from packaging.requirements import Requirement
-for line in requires("torch") or []:
-    requirement = Requirement(line)
-    if requirement.marker is None or requirement.marker.evaluate({"extra": ""}):
-        print(requirement.name)
-PY
-        fi
-        # Pinned packages installed at other versions (say ncnn, beyond the tests' needs) go back to
-        # their pins too; the companion's own requirements follow from the constraints.
-        others=$(echo "$differences" | awk '$2 != "missing" && $1 != "tapvision-train" && $1 != "torch" {print $1}')
+        # them sit on disk (downloaded) beside their unpacked copies, ~10 GB at the peak. So pip first
+        # resolves the closure of the companion and its test tools at the pins without installing
+        # anything, and then each package of it that is not yet at its pin is installed alone,
+        # without its requirements (they are in the closure) and without pip's cache: the peak stays
+        # near the installed size. Triton (1 GB), a requirement of torch, is left out: it is the
+        # compiler behind torch.compile on CUDA devices, and nothing here compiles or runs on CUDA
+        # (a GPU machine trains with its own PyTorch, docs/training-on-a-gpu.md). Pinned packages
+        # installed at other versions (say ncnn, beyond the tests' needs) go back to their pins too.
+        others=$(echo "$differences" | awk '$2 != "missing" && $1 != "tapvision-train" {print $1}')
+        report="$VENV/closure.json"
+        "$VENV/bin/pip" install -q --no-cache-dir --dry-run --ignore-installed -c "$CONSTRAINTS" \
+            --report "$report" -e "./python[test]"
         # shellcheck disable=SC2086  # one word per package name
-        pip_install -e "./python[test]" $others
+        "$VENV/bin/python" - "$report" "$CONSTRAINTS" $others <<'PY' | while read -r pinned; do pip_install --no-deps "$pinned"; done
+import json
+import sys
+from importlib import metadata
+
+from packaging.utils import canonicalize_name
+
+report, constraints, *others = sys.argv[1:]
+pins = {}
+for line in open(constraints):
+    name, sep, version = line.split("#", 1)[0].strip().partition("==")
+    if sep:
+        pins[canonicalize_name(name)] = version
+wanted = {canonicalize_name(item["metadata"]["name"]): item["metadata"]["version"]
+          for item in json.load(open(report))["install"]}
+wanted.pop("tapvision-train", None)
+wanted.pop("triton", None)
+wanted.update({n: pins[n] for n in map(canonicalize_name, others) if n in pins})
+installed = {canonicalize_name(d.metadata["Name"]): d.version for d in metadata.distributions() if d.metadata["Name"]}
+for name in sorted(wanted, key=lambda n: (n != "torch", n)):
+    if installed.get(name) != wanted[name]:
+        print(f"{name}=={wanted[name]}")
+PY
+        rm -f "$report"
+        pip_install --no-deps -e "./python[test]"
         if ! differences=$("$VENV/bin/python" scripts/check-venv.py); then
             echo "setup: $VENV still differs from $CONSTRAINTS after installing:" >&2
             echo "$differences" | sed 's/^/setup:   /' >&2
