@@ -3,7 +3,7 @@
 //! succeeds when its mean errors are ≤ 2 mm per axis and ≤ 4° per vector).
 mod geometry_scene;
 use geometry_scene::{pose_errors, Scene};
-use tapvision::geometry::{solve_frame, FitMethod, LineSource, PoseOptions};
+use tapvision::geometry::{solve_frame, FitMethod, LineDegree, LineSource, PoseOptions};
 use tapvision::gpu::Gpu;
 
 const FRAMES: u64 = 20;
@@ -221,7 +221,8 @@ fn sparse_label_polygons_are_fitted_through_their_vertices() {
         let dets = polygons_to_detections(&polygons, w, h, LabelConvention::Pixels);
         let mut bare = dets.clone();
         bare.iter_mut().for_each(|d| d.outline = None);
-        let opts = PoseOptions::default();
+        // One degree for both: the default would fit a mask without an outline with degree 1.
+        let opts = PoseOptions { line_degree: LineDegree::Fixed(2), ..PoseOptions::default() };
         for (dets, sum) in [(&dets, &mut with), (&bare, &mut without)] {
             let r = solve_frame(&gpu, &scene.rig, (w, h), &frame.depth, dets, &opts);
             assert!(r.failure.is_none(), "frame {k}: {:?}", r.failure);
@@ -242,6 +243,43 @@ fn sparse_label_polygons_are_fitted_through_their_vertices() {
     let half_paper = [0.35, 0.37, 0.54, 0.83, 1.27, 1.13];
     assert!(with.iter().zip(half_paper).all(|(m, h)| *m <= h), "{with:?}");
     assert!(with[1] < 0.8 * without[1] && with[4] < 0.9 * without[4], "with {with:?}, without {without:?}");
+}
+
+#[test]
+fn line_degree_auto_follows_where_the_tapped_area_comes_from() {
+    // `auto` fits a tapped area read from a label's outline with degree 2 and one without an
+    // outline (the network's mask) with degree 1: the same poses as those degrees set by hand,
+    // on elliptic trunks, where the two degrees give different lines.
+    use tapvision::detect::labels::{polygons_to_detections, LabelConvention, LabelPolygon};
+    use tapvision::synth::contour::mask_polygon;
+    let gpu = Gpu::new().unwrap();
+    let fixed = |d| PoseOptions { line_degree: LineDegree::Fixed(d), ..PoseOptions::default() };
+    assert_eq!(PoseOptions::default().line_degree, LineDegree::Auto);
+    for k in 0..3 {
+        let scene = Scene::random(200 + k, 0.9);
+        let frame = scene.render();
+        let (w, h) = (scene.rig.color.width, scene.rig.color.height);
+        let polygons: Vec<LabelPolygon> = frame
+            .detections
+            .iter()
+            .map(|d| LabelPolygon {
+                class_id: d.class_id,
+                points: mask_polygon(d.mask.as_ref().unwrap(), 0, 0.3).unwrap(),
+            })
+            .collect();
+        let labelled = polygons_to_detections(&polygons, w, h, LabelConvention::Pixels);
+        let mut network = labelled.clone();
+        network.iter_mut().for_each(|d| d.outline = None);
+        let poses = |dets: &[tapvision::detect::Detection], opts: &PoseOptions| {
+            let r = solve_frame(&gpu, &scene.rig, (w, h), &frame.depth, dets, opts);
+            assert!(r.failure.is_none(), "frame {k}: {:?}", r.failure);
+            r.poses.iter().map(|p| format!("{p:?}")).collect::<Vec<_>>()
+        };
+        let auto = PoseOptions::default();
+        assert!(poses(&labelled, &auto) == poses(&labelled, &fixed(2)), "frame {k}: a label's outline is not degree 2");
+        assert!(poses(&network, &auto) == poses(&network, &fixed(1)), "frame {k}: a mask alone is not degree 1");
+        assert!(poses(&network, &fixed(1)) != poses(&network, &fixed(2)), "frame {k}: the degrees give one line");
+    }
 }
 
 #[test]

@@ -104,6 +104,8 @@ fn pose_options_out_of_range_fail_while_parsing() {
         ("--voxel-mm", "inf", "0.1..=1000"),
         ("--conf", "NaN", "0..=1"),
         ("--key-step-px", "0", "1..=10000"),
+        ("--line-degree", "4", "auto or an integer in 1..=3"),
+        ("--line-degree", "cubic", "auto or an integer in 1..=3"),
     ] {
         fails(&pose_args(&f, &o, &["--labels", "l.txt", opt, v]), &[opt, v, range]);
     }

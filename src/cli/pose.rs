@@ -7,11 +7,23 @@ use crate::eval::io::load_detections;
 use crate::geometry::frame::limits;
 use crate::geometry::output::{write_frame_outputs, FRAME_OUTPUTS};
 use crate::geometry::{
-    BaseFromCamera, DepthImage, FitMethod, FrameResult, FrameSolver, LineSource, PoseOptions, RadiusBackend, Rig, Shift,
+    BaseFromCamera, DepthImage, FitMethod, FrameResult, FrameSolver, LineDegree, LineSource, PoseOptions,
+    RadiusBackend, Rig, Shift,
 };
 use crate::gpu::Gpu;
 use crate::{Error, Result};
 use std::path::{Path, PathBuf};
+
+/// `--line-degree`: `auto` or a degree in [`limits::LINE_DEGREE`].
+fn line_degree(s: &str) -> std::result::Result<LineDegree, String> {
+    if s.trim() == "auto" {
+        return Ok(LineDegree::Auto);
+    }
+    let r = limits::LINE_DEGREE;
+    int_in::<usize>(r.clone())(s)
+        .map(LineDegree::Fixed)
+        .map_err(|_| format!("must be auto or an integer in {}..={}", r.start(), r.end()))
+}
 
 #[derive(clap::Args, Debug)]
 // A negative number is a value (and then a range error naming its option), not a flag.
@@ -113,9 +125,10 @@ pub struct Args {
     #[arg(long, value_enum, default_value = "surface")]
     pub line_source: LineSource,
     /// With --line-source surface: degree of the cut's height over the arc length around the
-    /// trunk (1 = constant slope, a helix on a round trunk; 2 lets the slope change once).
-    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=3))]
-    pub line_degree: u32,
+    /// trunk (1 = constant slope, a helix on a round trunk; 2 lets the slope change once; 3).
+    /// `auto`: 2 where the tapped area is a label's outline, 1 where it is the network's mask.
+    #[arg(long, default_value = "auto", value_parser = line_degree)]
+    pub line_degree: LineDegree,
     /// Key-point spacing along the current line, px (the paper: 10; every column averages the
     /// mask's pixel steps better).
     #[arg(long, default_value_t = 1, value_parser = int_in::<u32>(limits::KEY_STEP_PX))]
@@ -157,7 +170,7 @@ impl Args {
             },
             key_step_px: self.key_step_px,
             line_source: self.line_source,
-            line_degree: self.line_degree as usize,
+            line_degree: self.line_degree,
             require_end_areas: self.require_end_areas,
             shift: match self.shift_px {
                 Some(px) => Shift::Px(px),

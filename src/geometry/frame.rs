@@ -42,6 +42,31 @@ pub enum LineSource {
     Boundary,
 }
 
+/// Degree of the surface line's height over the arc length around the trunk
+/// ([`LineSource::Surface`]): 1 = a constant slope along the bark (a helix on a round trunk),
+/// 2 lets the slope change once along the cut.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LineDegree {
+    /// By where the tapped area's mask comes from: 2 for a label's outline, whose boundary holds
+    /// the cut to the pixel; 1 for the network's mask, upsampled from a proto grid four input
+    /// pixels wide, whose boundary errors a second coefficient follows more than it follows the
+    /// cut (docs/geometry.md, "The line's degree on the network's masks").
+    Auto,
+    /// This degree (1–3) whatever the mask.
+    Fixed(usize),
+}
+
+impl LineDegree {
+    /// The degree for a tapped area with (`true`) or without a label outline.
+    pub fn for_mask(self, from_label: bool) -> usize {
+        match self {
+            LineDegree::Auto if from_label => 2,
+            LineDegree::Auto => 1,
+            LineDegree::Fixed(d) => d,
+        }
+    }
+}
+
 /// How the GPU stages of a frame run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum GpuStages {
@@ -83,10 +108,8 @@ pub struct PoseOptions {
     pub key_step_px: u32,
     pub shift: Shift,
     pub line_source: LineSource,
-    /// Degree of the surface line's height over the arc length around the trunk
-    /// ([`LineSource::Surface`]): 1 = a constant slope along the bark (a helix on a round trunk),
-    /// 2 lets the slope change once along the cut.
-    pub line_degree: usize,
+    /// Degree of the surface line's height over the arc length ([`LineDegree`]).
+    pub line_degree: LineDegree,
     /// Spacing of the cut points along TN, mm.
     pub cut_spacing_mm: f64,
     /// Fail a frame without a start or an end area instead of taking that end of the cut from
@@ -108,7 +131,7 @@ impl Default for PoseOptions {
             key_step_px: 1,
             shift: Shift::Mm(2.0),
             line_source: LineSource::Surface,
-            line_degree: 2,
+            line_degree: LineDegree::Auto,
             cut_spacing_mm: 10.0,
             require_end_areas: false,
         }
@@ -120,6 +143,8 @@ impl Default for PoseOptions {
 /// asked of the radius filter, so no value can make a frame loop or allocate without end.
 pub mod limits {
     use std::ops::RangeInclusive;
+    /// Degree of the surface line's height over the arc length.
+    pub const LINE_DEGREE: RangeInclusive<u64> = 1..=3;
     /// Pass-through depth window (both ends), mm.
     pub const Z_MM: RangeInclusive<f64> = 0.0..=100_000.0;
     pub const MEDIAN_WINDOW_MM: RangeInclusive<f64> = 1.0..=100_000.0;
@@ -162,6 +187,9 @@ impl PoseOptions {
             Shift::Mm(mm) => finite_in("shift_mm", mm, &limits::SHIFT_MM)?,
         };
         finite_in("cut_spacing_mm", self.cut_spacing_mm, &limits::CUT_SPACING_MM)?;
+        if let LineDegree::Fixed(d) = self.line_degree {
+            int_in("line_degree", d as u64, &limits::LINE_DEGREE)?;
+        }
         if z0 >= z1 {
             return Err(crate::Error::input(format!("z_min {z0} must be below z_max {z1}")));
         }
@@ -349,7 +377,10 @@ fn solve_inner(
     let mut cur = current_line_ends(tapped.mask.as_ref().unwrap(), ends, opts.key_step_px)?;
     cur.open_weights = lower_boundary_weights(tapped.outline.as_deref(), &cur.open_boundary);
     let new = match opts.line_source {
-        LineSource::Surface => new_line_on_surface(rig, &zmap, depth, sk, &r.trunk_points, &cur, opts),
+        LineSource::Surface => {
+            let degree = opts.line_degree.for_mask(tapped.outline.is_some());
+            new_line_on_surface(rig, &zmap, depth, sk, &r.trunk_points, &cur, degree, opts)
+        }
         LineSource::Cubic | LineSource::Boundary => {
             new_line_in_image(rig, &zmap, depth, sk, &cur, tapped.mask.as_ref().unwrap(), opts)
         }
@@ -383,7 +414,8 @@ struct NewLine {
     shift_px: f64,
 }
 
-/// The new line on the trunk's surface ([`SurfaceLine`]).
+/// The new line on the trunk's surface ([`SurfaceLine`]), its height of `degree` in the arc length.
+#[allow(clippy::too_many_arguments)]
 fn new_line_on_surface(
     rig: &Rig,
     zmap: &DepthInColor,
@@ -391,6 +423,7 @@ fn new_line_on_surface(
     sk: &Skeleton,
     trunk: &[[f64; 3]],
     cur: &CurrentLine,
+    degree: usize,
     opts: &PoseOptions,
 ) -> Result<NewLine, String> {
     let line = SurfaceLine::fit(
@@ -402,7 +435,7 @@ fn new_line_on_surface(
         &cur.open_boundary,
         &cur.open_weights,
         [cur.a[0], cur.b[0]],
-        opts.line_degree,
+        degree,
     )?;
     let f = color_focal(rig);
     let shift_mm = match opts.shift {

@@ -34,7 +34,9 @@ pub(crate) mod trunk_shape;
 
 pub use camera::{DepthIntrinsics, Distortion, Extrinsics, Intrinsics, Rig};
 pub use depth::DepthImage;
-pub use frame::{solve_frame, FrameResult, FrameSolver, GpuStages, LineSource, PoseOptions, RadiusBackend, Shift};
+pub use frame::{
+    solve_frame, FrameResult, FrameSolver, GpuStages, LineDegree, LineSource, PoseOptions, RadiusBackend, Shift,
+};
 pub use pose::Pose;
 pub use robot::BaseFromCamera;
 pub use skeleton::FitMethod;
