@@ -17,13 +17,16 @@ STYLES=${STYLES:-classic}
 bash scripts/setup.sh
 cargo build --release
 T=./target/release/tapvision
+# pose and eval exit 2 when some frames failed or had nothing to score, which is what the tables
+# count; any other failure stops the script.
+tv() { "$T" "$@" || [ $? -eq 2 ]; }
 [ -d "$OUT/data/frames" ] || "$T" synth --out "$OUT/data" --count "$COUNT" --seed "$SEED" --size "$SIZE" --styles "$STYLES" --split 0/100
 # One detector pass at the evaluation threshold (conf 0.001, as for mAP); the pose pipeline reads
 # the same detections back with its own threshold (conf 0.25, as `pose --weights`).
 "$T" detect --weights "$W" --conf 0.001 --no-overlay --out "$OUT/detections" "$OUT/data/images/val"
-"$T" pose --frames "$OUT/data/frames" --detections "$OUT/detections" --conf 0.25 --out "$OUT/poses"
-"$T" eval --data "$OUT/data" --split all --detections "$OUT/detections" --poses "$OUT/poses" --out "$OUT/metrics"
+tv pose --frames "$OUT/data/frames" --detections "$OUT/detections" --conf 0.25 --out "$OUT/poses"
+tv eval --data "$OUT/data" --split all --detections "$OUT/detections" --poses "$OUT/poses" --out "$OUT/metrics"
 echo
 echo "Same frames from ground-truth masks:"
-"$T" pose --frames "$OUT/data/frames" --out "$OUT/poses-gt" > /dev/null
-"$T" eval --data "$OUT/data" --split all --poses "$OUT/poses-gt" --out "$OUT/metrics-gt"
+tv pose --frames "$OUT/data/frames" --out "$OUT/poses-gt" > /dev/null
+tv eval --data "$OUT/data" --split all --poses "$OUT/poses-gt" --out "$OUT/metrics-gt"
