@@ -4,7 +4,7 @@
 # Table 3 (detection/segmentation) and Table 4 (pose), then Table 4 again from ground-truth masks
 # so the network's share of the pose errors is visible.
 #
-#   bash scripts/eval-heldout.sh [WEIGHTS] [OUT]      (env: SEED=5000 COUNT=50 SIZE=640x360)
+#   bash scripts/eval-heldout.sh [WEIGHTS] [OUT]      (env: SEED=5000 COUNT=50 SIZE=640x360 STYLES=classic TAPVISION=)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 W=${1:-models/yolov8n-rubber.safetensors}
@@ -14,9 +14,14 @@ COUNT=${COUNT:-50}
 SIZE=${SIZE:-640x360}
 # The look the bundled model was trained on; STYLES=all for the randomised families.
 STYLES=${STYLES:-classic}
-bash scripts/setup.sh
-cargo build --release
-T=./target/release/tapvision
+# TAPVISION=<binary> runs that build as it is; otherwise the release build here is brought up to date.
+if [ -n "${TAPVISION:-}" ]; then
+    T=$TAPVISION
+else
+    bash scripts/setup.sh
+    cargo build --release
+    T=${CARGO_TARGET_DIR:-target}/release/tapvision
+fi
 # pose and eval exit 2 when some frames failed or had nothing to score, which is what the tables
 # count; any other failure stops the script.
 tv() { "$T" "$@" || [ $? -eq 2 ]; }
