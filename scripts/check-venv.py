@@ -5,10 +5,19 @@ Prints one line per difference, "NAME installed-version (pinned pinned-version)"
 Checked: every pinned package that is installed, and every package the tests need (torch, the
 companion `tapvision-train` from this checkout, and its requirements with the `test` extra).
 Standard library only, so it runs in a bare venv.
+
+    check-venv.py --to-install REPORT
+
+prints instead, one `NAME==VERSION` a line (torch first), what scripts/setup.sh installs one at a
+time without requirements: each package of REPORT (pip's `--dry-run --report` of the companion
+with its test extra at the pins) and each pinned package installed at another version, wherever
+the environment does not have that version. The companion itself and triton (a torch requirement
+only torch.compile on CUDA uses, 1 GB) are left out of REPORT's packages.
 """
 
 from __future__ import annotations
 
+import json
 import re
 import sys
 from importlib import metadata
@@ -60,9 +69,27 @@ def companion_problem() -> str | None:
     return None
 
 
+def installed_versions() -> dict[str, str]:
+    return {canonical(d.metadata["Name"]): d.version for d in metadata.distributions() if d.metadata["Name"]}
+
+
+def to_install(report: Path, pins: dict[str, str]) -> list[str]:
+    installed = installed_versions()
+    wanted = {canonical(item["metadata"]["name"]): item["metadata"]["version"]
+              for item in json.loads(report.read_text())["install"]}
+    wanted.pop("tapvision-train", None)
+    wanted.pop("triton", None)
+    wanted.update({n: pins[n] for n in set(pins) & set(installed)})
+    return [f"{n}=={wanted[n]}" for n in sorted(wanted, key=lambda n: (n != "torch", n)) if installed.get(n) != wanted[n]]
+
+
 def main() -> int:
     pins = read_pins(REPO / "python" / "constraints.txt")
-    installed = {canonical(d.metadata["Name"]): d.version for d in metadata.distributions() if d.metadata["Name"]}
+    if sys.argv[1:2] == ["--to-install"] and len(sys.argv) == 3:
+        for line in to_install(Path(sys.argv[2]), pins):
+            print(line)
+        return 0
+    installed = installed_versions()
     needed = {"torch", "tapvision-train"}
     try:
         needed |= {n for r in metadata.requires("tapvision-train") or [] if (n := requirement_name(r))}

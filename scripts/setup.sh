@@ -47,34 +47,11 @@ if [ "${1:-}" = "--python" ]; then
         # compiler behind torch.compile on CUDA devices, and nothing here compiles or runs on CUDA
         # (a GPU machine trains with its own PyTorch, docs/training-on-a-gpu.md). Pinned packages
         # installed at other versions (say ncnn, beyond the tests' needs) go back to their pins too.
-        others=$(echo "$differences" | awk '$2 != "missing" && $1 != "tapvision-train" {print $1}')
         report="$VENV/closure.json"
         "$VENV/bin/pip" install -q --no-cache-dir --dry-run --ignore-installed -c "$CONSTRAINTS" \
             --report "$report" -e "./python[test]"
-        # shellcheck disable=SC2086  # one word per package name
-        "$VENV/bin/python" - "$report" "$CONSTRAINTS" $others <<'PY' | while read -r pinned; do pip_install --no-deps "$pinned"; done
-import json
-import sys
-from importlib import metadata
-
-from packaging.utils import canonicalize_name
-
-report, constraints, *others = sys.argv[1:]
-pins = {}
-for line in open(constraints):
-    name, sep, version = line.split("#", 1)[0].strip().partition("==")
-    if sep:
-        pins[canonicalize_name(name)] = version
-wanted = {canonicalize_name(item["metadata"]["name"]): item["metadata"]["version"]
-          for item in json.load(open(report))["install"]}
-wanted.pop("tapvision-train", None)
-wanted.pop("triton", None)
-wanted.update({n: pins[n] for n in map(canonicalize_name, others) if n in pins})
-installed = {canonicalize_name(d.metadata["Name"]): d.version for d in metadata.distributions() if d.metadata["Name"]}
-for name in sorted(wanted, key=lambda n: (n != "torch", n)):
-    if installed.get(name) != wanted[name]:
-        print(f"{name}=={wanted[name]}")
-PY
+        "$VENV/bin/python" scripts/check-venv.py --to-install "$report" |
+            while read -r pinned; do pip_install --no-deps "$pinned"; done
         rm -f "$report"
         pip_install --no-deps -e "./python[test]"
         if ! differences=$("$VENV/bin/python" scripts/check-venv.py); then
